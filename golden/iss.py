@@ -1,0 +1,323 @@
+"""The RAP instruction-set simulator: runs a microcode image cycle by cycle with the exposed-
+pipeline timing of ``docs/architecture.md`` and predicts every result bit and the exact cycle
+count.  The floating-point results come from the bit-exact golden models (``golden.softfloat``,
+``golden.cordic``); everything else (timing, ports, sequencing) is derived from ``rtl.isa``.
+
+Use :func:`run` for one run, or :class:`ISS` to predecode an image once and run it many times
+with different data.
+"""
+
+from dataclasses import dataclass, field
+
+from rtl import isa
+from rtl.isa import AddrMode, AluOp, AOp, Cond, HaltReason, MemOp, MOp, RoundingMode, SeqOp, WritePort, XOp
+
+__all__ = ["RunResult", "ISS", "run"]
+
+# Writes landing in one cycle are applied lowest priority first, so the highest priority wins.
+_PORT_ORDER = {p: i for i, p in enumerate((WritePort.C2, WritePort.C, WritePort.D, WritePort.M,
+                                           WritePort.A, WritePort.L))}
+_FCC = -1      # pseudo-register number of the FP condition
+
+
+@dataclass
+class RunResult:
+    cycles: int
+    halt_reason: HaltReason
+    halt_pc: int
+    flags: int
+    fregs: list
+    aregs: list
+    strides: list
+    zflag: bool
+    nflag: bool
+    fcc: bool
+    dmem: list = field(repr=False)
+    issued: int = 0            # microinstructions issued (not part of the architectural state)
+
+    def state(self):
+        """The architectural state compared between engines (everything but ``issued``)."""
+        return (self.cycles, int(self.halt_reason), self.halt_pc, self.flags, list(self.fregs), list(self.aregs),
+                list(self.strides), bool(self.zflag), bool(self.nflag), bool(self.fcc), list(self.dmem))
+
+
+def _fp_tables(fmt):
+    from golden import cordic, softfloat as sf
+    F = fmt
+    b64 = fmt.width == 64
+
+    def cmp(fn, signaling):
+        return lambda a, b, rm, ftz: fn(F, a, b, signaling=signaling, ftz=ftz)
+
+    aops = {
+        AOp.ADD: ("fadd", lambda a, b, rm, ftz: sf.add(F, a, b, rm, ftz)),
+        AOp.SUB: ("fadd", lambda a, b, rm, ftz: sf.sub(F, a, b, rm, ftz)),
+        AOp.MIN: ("fcmp", lambda a, b, rm, ftz: sf.minimum_number(F, a, b, ftz)),
+        AOp.MAX: ("fcmp", lambda a, b, rm, ftz: sf.maximum_number(F, a, b, ftz)),
+        AOp.ABS: ("fsgn", lambda a, b, rm, ftz: sf.abs_(F, a)),
+        AOp.NEG: ("fsgn", lambda a, b, rm, ftz: sf.neg(F, a)),
+        AOp.CPSGN: ("fsgn", lambda a, b, rm, ftz: sf.copysign(F, a, b)),
+        AOp.MOV: ("fsgn", lambda a, b, rm, ftz: (a, 0)),
+        AOp.CEQ: ("fcmp", cmp(sf.eq, False)),
+        AOp.CLT: ("fcmp", cmp(sf.lt, True)),
+        AOp.CLE: ("fcmp", cmp(sf.le, True)),
+        AOp.CEQS: ("fcmp", cmp(sf.eq, True)),
+        AOp.CLTQ: ("fcmp", cmp(sf.lt, False)),
+        AOp.CLEQ: ("fcmp", cmp(sf.le, False)),
+        AOp.FTOI: ("fcvt", lambda a, b, rm, ftz: sf.to_i32(F, a, rm, ftz)),
+        AOp.ITOF: ("fcvt", lambda a, b, rm, ftz: sf.from_i32(F, a & 0xFFFFFFFF, rm)),
+    }
+    if b64:
+        aops[AOp.FTOD] = ("fcvt", lambda a, b, rm, ftz: sf.f32_to_f64(a & 0xFFFFFFFF, ftz))
+        aops[AOp.DTOF] = ("fcvt", lambda a, b, rm, ftz: sf.f64_to_f32(a, rm, ftz))
+    xops = {
+        XOp.DIV: ("fdiv", lambda a, b, rm, ftz: sf.div(F, a, b, rm, ftz)),
+        XOp.SQRT: ("fdiv", lambda a, b, rm, ftz: sf.sqrt(F, a, rm, ftz)),
+        XOp.SIN: ("cordic", lambda a, b, rm, ftz: cordic.sin(F, a, ftz)),
+        XOp.COS: ("cordic", lambda a, b, rm, ftz: cordic.cos(F, a, ftz)),
+        XOp.SINCOS: ("cordic", lambda a, b, rm, ftz: cordic.sincos(F, a, ftz)),
+        XOp.ATAN2: ("cordic", lambda a, b, rm, ftz: cordic.atan2(F, a, b, ftz)),
+    }
+    mul = ("fmul", lambda a, b, rm, ftz: sf.mul(F, a, b, rm, ftz))
+    return aops, xops, mul
+
+
+_COMPARES = {AOp.CEQ, AOp.CLT, AOp.CLE, AOp.CEQS, AOp.CLTQ, AOp.CLEQ}
+
+
+class ISS:
+    """A predecoded image.  ``run()`` may be called many times; each run starts from the image's
+    initial data memory unless ``dmem`` is given."""
+
+    def __init__(self, image):
+        self.image = image
+        self.fmt = image.fmt
+        fname = self.fmt.name
+        self.depth = image.ucode_depth
+        self.dmem_depth = image.dmem_depth
+        aops, xops, mul = _fp_tables(self.fmt)
+        lat = {u: isa.latency(u, fname) for u in isa.UNITS}
+        self.div_interval = isa.issue_interval("fdiv", fname)
+        self.max_latency = max(lat.values())
+        prog = []
+        for word in image.ucode:
+            f = isa.decode(word)
+            slots = []
+            # FP slots: (kind, fn, lat, port, d, d2, s1, s2, rm, is_compare)
+            a_op = f["a_op"]
+            if a_op in aops.keys():
+                unit, fn = aops[AOp(a_op)]
+                slots.append(("a", fn, lat[unit], WritePort.A, f["a_d"], None, f["a_s1"], f["a_s2"],
+                              f["a_rm"], AOp(a_op) in _COMPARES))
+            if f["m_op"] == MOp.MUL:
+                slots.append(("m", mul[1], lat["fmul"], WritePort.M, f["m_d"], None, f["m_s1"], f["m_s2"],
+                              f["m_rm"], False))
+            x_op = f["x_op"]
+            if x_op in xops.keys():
+                unit, fn = xops[XOp(x_op)]
+                port = WritePort.D if unit == "fdiv" else WritePort.C
+                d2 = f["x_d2"] if x_op == XOp.SINCOS else None
+                slots.append(("d" if unit == "fdiv" else "c", fn, lat[unit], port, f["x_d"], d2,
+                              f["x_s1"], f["x_s2"], f["x_rm"], False))
+            mem = None
+            if f["mem_op"] in (MemOp.LD, MemOp.ST):
+                mem = (f["mem_op"], f["mem_r"], f["mem_ar"], f["mem_mode"], f["mem_off"])
+            alu = None
+            if 0 < f["al_op"] < len(AluOp):
+                alu = (f["al_op"], f["al_d"], f["al_s"], f["al_imm"])
+            seq = (f["sq_op"], f["sq_cond"], f["sq_target"], f["sq_count"])
+            prog.append((tuple(slots), mem, alu, seq))
+        self.prog = prog
+        self.lat_load = lat["load"]
+
+    def run(self, *, rounding=RoundingMode.RNE, ftz=False, cycle_limit=0, start_pc=None, dmem=None,
+            max_cycles=None) -> RunResult:
+        """Run to halt.  ``max_cycles`` (a simulator guard, default 10 million) raises
+        RuntimeError; ``cycle_limit`` is the architectural CYCLE_LIMIT CSR."""
+        fmt = self.fmt
+        prog = self.prog
+        nprog = len(prog)
+        depth = self.depth
+        dmask = self.dmem_depth - 1
+        mem = list(self.image.data) + [0] * (self.dmem_depth - len(self.image.data)) if dmem is None \
+            else list(dmem) + [0] * (self.dmem_depth - len(dmem))
+        rounding = RoundingMode(rounding)
+        rms = [rounding] + [RoundingMode(i) for i in range(4)] + [rounding] * 3   # RM field -> mode
+        regs = [0] * isa.NUM_FREGS
+        ar = [0] * isa.NUM_AREGS
+        st = [0] * isa.NUM_AREGS
+        zf = nf = False
+        fcc = False
+        flags = 0
+        pending = {}            # land cycle -> list of (order, reg, value, flags)
+        last_land = 0
+        div_pending = None      # (land cycle, entry) of the divider's operation in flight
+        div_free = 0            # first cycle the divider accepts a new operation
+        loops = []              # [start, end, count, idx]
+        calls = []
+        pc = self.image.entry if start_pc is None else start_pc
+        t = isa.PIPELINE_FILL
+        applied = t - 1         # pending writes for cycles <= applied are in the state
+        limit = max_cycles if max_cycles is not None else 10_000_000
+        issued = 0
+        halt = None
+        while True:
+            # make writes that land by cycle t visible
+            while applied < t:
+                applied += 1
+                ws = pending.pop(applied, None)
+                if ws:
+                    ws.sort(key=lambda w: w[0])
+                    for _, reg, value, fl in ws:
+                        if reg == _FCC:
+                            fcc = value
+                        else:
+                            regs[reg] = value
+                        flags |= fl
+            if cycle_limit and t >= cycle_limit:
+                halt = (HaltReason.CYCLE_LIMIT, pc, t)
+                break
+            if not 0 <= pc < depth:
+                halt = (HaltReason.PC_RANGE, pc, t)
+                break
+            if t > limit:
+                raise RuntimeError(f"ISS: no halt within {limit} cycles (pc={pc})")
+            slots, memop, alu, seq = prog[pc] if pc < nprog else ((), None, None, (0, 0, 0, 0))
+            issued += 1
+            li = loops[-1][3] if loops else 0
+            # --- floating-point slots: read operands now, write at t + L - 1 (visible at t + L)
+            for kind, fn, L, port, d, d2, s1, s2, rmf, is_cmp in slots:
+                rm = rms[rmf]
+                res = fn(regs[s1], regs[s2], rm, ftz)
+                land = t + L
+                lst = pending.setdefault(land, [])
+                order = _PORT_ORDER[port]
+                if is_cmp:
+                    entries = [(order, _FCC, bool(res[0]), res[1])]
+                elif d2 is not None:
+                    entries = [(order, d, res[0], res[2]), (_PORT_ORDER[WritePort.C2], d2, res[1], 0)]
+                else:
+                    entries = [(order, d, res[0], res[1])]
+                if kind == "d":
+                    if div_pending is not None and t < div_free:     # abandon the operation in flight
+                        old_land, old_entry = div_pending
+                        if old_land > applied:
+                            pending[old_land].remove(old_entry)
+                    div_pending = (land, entries[0])
+                    div_free = t + self.div_interval
+                lst.extend(entries)
+                if land > last_land:
+                    last_land = land
+            # --- memory slot (address from the ARs as they are at the start of the cycle)
+            new_ar = None
+            if memop is not None:
+                mop, r, a, mode, off = memop
+                base = ar[a]
+                addr = (base + off + (li if mode == AddrMode.INDEXED else 0)) & 0xFFFF
+                addr &= dmask
+                if mop == MemOp.LD:
+                    land = t + self.lat_load
+                    pending.setdefault(land, []).append((_PORT_ORDER[WritePort.L], r, mem[addr], 0))
+                    if land > last_land:
+                        last_land = land
+                else:
+                    mem[addr] = regs[r]
+                if mode == AddrMode.POSTINC and a != 0:
+                    new_ar = (a, (base + st[a]) & 0xFFFF)
+            # --- address ALU
+            alu_write = None
+            if alu is not None:
+                op, d, s, imm = alu
+                res = None
+                if op == AluOp.LDI:
+                    res = imm
+                elif op == AluOp.ADDI:
+                    res = (ar[s] + imm) & 0xFFFF
+                elif op == AluOp.ADD:
+                    res = (ar[s] + ar[imm & 7]) & 0xFFFF
+                elif op == AluOp.SUB:
+                    res = (ar[s] - ar[imm & 7]) & 0xFFFF
+                elif op == AluOp.CMPI:
+                    res = (ar[s] - imm) & 0xFFFF
+                    d = None
+                elif op == AluOp.STRIDE:
+                    if d != 0:
+                        st[d] = imm
+                elif op == AluOp.LDLI:
+                    res = li & 0xFFFF
+                if res is not None:
+                    if d:
+                        alu_write = (d, res)
+                    nz = (res == 0, bool(res & 0x8000))
+                else:
+                    nz = None
+            else:
+                nz = None
+            # --- sequencer (uses the flags as they are at the start of the cycle)
+            sop, cond, target, count = seq
+            npc = pc + 1
+            taken = False
+            fault = None
+            if sop == SeqOp.BR:
+                taken = (cond == Cond.ALWAYS or (cond == Cond.Z and zf) or (cond == Cond.NZ and not zf)
+                         or (cond == Cond.N and nf) or (cond == Cond.NN and not nf)
+                         or (cond == Cond.FT and fcc) or (cond == Cond.FF and not fcc))
+                if taken:
+                    npc = target
+            elif sop == SeqOp.CALL:
+                if len(calls) >= isa.CALL_DEPTH:
+                    fault = HaltReason.CALL_OVERFLOW
+                else:
+                    calls.append(pc + 1)
+                    npc = target
+                    taken = True
+            elif sop == SeqOp.RET:
+                if not calls:
+                    fault = HaltReason.RET_UNDERFLOW
+                else:
+                    npc = calls.pop()
+                    taken = True
+            elif sop == SeqOp.LOOP:
+                if len(loops) >= isa.LOOP_DEPTH:
+                    fault = HaltReason.LOOP_OVERFLOW
+                else:
+                    loops.append([pc + 1, target, count, 0])
+            elif sop == SeqOp.HALT:
+                fault = HaltReason.HALT
+            if not taken and fault is None and loops and pc == loops[-1][1]:
+                top = loops[-1]
+                if top[3] + 1 < top[2]:
+                    top[3] += 1
+                    npc = top[0]
+                else:
+                    loops.pop()
+            # --- commit the cycle's register writes (address ALU wins over post-increment)
+            if new_ar is not None:
+                ar[new_ar[0]] = new_ar[1]
+            if alu_write is not None:
+                ar[alu_write[0]] = alu_write[1]
+            if nz is not None:
+                zf, nf = nz
+            if fault is not None:
+                halt = (fault, pc, t + 1)
+                break
+            pc = npc
+            t += 1 + (isa.BRANCH_PENALTY if taken else 0)
+        reason, halt_pc, end = halt
+        cycles = max(end, last_land)
+        # drain: apply every write still in flight
+        for land in sorted(pending):
+            ws = sorted(pending[land], key=lambda w: w[0])
+            for _, reg, value, fl in ws:
+                if reg == _FCC:
+                    fcc = value
+                else:
+                    regs[reg] = value
+                flags |= fl
+        return RunResult(cycles=cycles, halt_reason=reason, halt_pc=halt_pc, flags=flags, fregs=regs,
+                         aregs=ar, strides=st, zflag=zf, nflag=nf, fcc=fcc, dmem=mem, issued=issued)
+
+
+def run(image, **kwargs) -> RunResult:
+    """Run ``image`` (a :class:`microasm.image.Image`) to halt; see :meth:`ISS.run`."""
+    return ISS(image).run(**kwargs)

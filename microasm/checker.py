@@ -1,0 +1,322 @@
+"""Static checker for the exposed-pipeline rules of ``docs/architecture.md``.
+
+It works on encoded microinstruction words (so ``.raw`` words are checked like any other) and
+follows every control-flow path from the entry point with a dataflow analysis over *pending
+writes*: for each microinstruction, the set of (register, write port, cycles until visible,
+producer) that can be in flight when it issues, merged over all paths (taken branches cost
+``BRANCH_PENALTY`` extra cycles, loop-backs none, returns go back to the sites that call the
+subroutine).  Against that set it reports:
+
+* a register (or fcc) read before its producer's latency has elapsed;
+* two writes landing on one write port, or on one register, in the same cycle;
+* issue to the busy (non-pipelined) divide/sqrt unit;
+* the loop-body rules, branches into or out of loop bodies, loop nesting depth;
+* reserved opcode values, the address ALU and a post-increment writing one register;
+* (warning) writes to one register landing out of program order.
+"""
+
+from rtl import isa
+from rtl.isa import AddrMode, AluOp, AOp, Cond, MemOp, MOp, SeqOp, WritePort, XOp
+
+from .errors import Diagnostic
+
+__all__ = ["check_program", "decode_effects"]
+
+_FCC = "fcc"
+
+
+class Effects:
+    """What one microinstruction reads and writes, derived from its fields and rtl.isa."""
+    __slots__ = ("reads", "writes", "fcc_write", "fcc_read", "div", "seq", "cond", "target", "count",
+                 "alu_ar", "post_ar", "reserved")
+
+    def __init__(self):
+        self.reads = []       # (reg, field)
+        self.writes = []      # (reg, port, latency, field, mnemonic)
+        self.fcc_write = None  # (latency, mnemonic)
+        self.fcc_read = False
+        self.div = None       # mnemonic when the divide/sqrt unit is issued
+        self.reserved = []    # (field, value)
+        self.alu_ar = None
+        self.post_ar = None
+
+
+def decode_effects(word, fmt):
+    f = isa.decode(word)
+    e = Effects()
+    fname = fmt.name
+    for slot, enum in (("add", AOp), ("mul", MOp), ("xfn", XOp)):
+        p = isa.SLOT_PREFIX[slot]
+        opfield = isa.SLOT_OP_FIELD[slot]
+        v = f[opfield]
+        if v == 0:
+            continue
+        if v >= len(enum):
+            e.reserved.append((opfield, v))
+            continue
+        info = isa.OP_BY_SLOT[(slot, enum(v))]
+        if info.binary64_only and fmt.width != 64:
+            e.reserved.append((opfield, v))
+            continue
+        if f[f"{p}_rm"] > max(isa.RM):
+            e.reserved.append((f"{p}_rm", f[f"{p}_rm"]))
+        for fld in [f"{p}_s1", f"{p}_s2"][:info.srcs]:
+            e.reads.append((f[fld], fld))
+        unit = isa.UNITS[info.unit]
+        L = unit.latency[fname]
+        if info.writes_fcc:
+            e.fcc_write = (L, info.mnemonic)
+        if info.dests >= 1:
+            e.writes.append((f[f"{p}_d"], unit.port, L, f"{p}_d", info.mnemonic))
+        if info.dests == 2:
+            e.writes.append((f[f"{p}_d2"], WritePort.C2, L, f"{p}_d2", info.mnemonic))
+        if not unit.pipelined:
+            e.div = info.mnemonic
+    mop = f["mem_op"]
+    if mop == MemOp.LD:
+        e.writes.append((f["mem_r"], WritePort.L, isa.latency("load", fname), "mem_r", "ld"))
+    elif mop == MemOp.ST:
+        e.reads.append((f["mem_r"], "mem_r"))
+    elif mop:
+        e.reserved.append(("mem_op", mop))
+    if mop and f["mem_mode"] >= len(AddrMode):
+        e.reserved.append(("mem_mode", f["mem_mode"]))
+    if mop and f["mem_mode"] == AddrMode.POSTINC and f["mem_ar"]:
+        e.post_ar = f["mem_ar"]
+    aop = f["al_op"]
+    if aop >= len(AluOp):
+        e.reserved.append(("al_op", aop))
+    elif aop in (AluOp.LDI, AluOp.ADDI, AluOp.ADD, AluOp.SUB, AluOp.LDLI) and f["al_d"]:
+        e.alu_ar = f["al_d"]
+    sop = f["sq_op"]
+    if sop >= len(SeqOp):
+        e.reserved.append(("sq_op", sop))
+        sop = SeqOp.NEXT
+    e.seq = SeqOp(sop)
+    e.cond = f["sq_cond"]
+    if e.seq == SeqOp.BR:
+        if e.cond >= len(Cond):
+            e.reserved.append(("sq_cond", e.cond))
+        elif e.cond in (Cond.FT, Cond.FF):
+            e.fcc_read = True
+    e.target = f["sq_target"]
+    e.count = f["sq_count"]
+    return e
+
+
+def _loc(infos, addr):
+    i = infos.get(addr)
+    return f"{i.line.file}:{i.line.lineno}" if i else f"address {addr}"
+
+
+def check_program(ucode, infos, fmt, entry, ucode_depth):
+    """Return a list of Diagnostics (errors and warnings) for the program."""
+    diags = []
+    seen = set()
+    n = len(ucode)
+    eff = [decode_effects(w, fmt) for w in ucode]
+    bp = isa.BRANCH_PENALTY
+    div_interval = isa.issue_interval("fdiv", fmt.name)
+
+    def report(addr, fld, severity, text):
+        key = (addr, fld, text)
+        if key in seen:
+            return
+        seen.add(key)
+        info = infos.get(addr)
+        if info is None:
+            diags.append(Diagnostic("<image>", 0, 0, severity, f"microinstruction {addr}: {text}"))
+            return
+        col = info.cols.get(fld, info.col) if fld else info.col
+        diags.append(Diagnostic(info.line.file, info.line.lineno, col, severity, text, info.line.text))
+
+    for a, e in enumerate(eff):
+        for fld, v in e.reserved:
+            report(a, fld, "error", f"reserved value {v} in field {fld}")
+        if e.alu_ar is not None and e.alu_ar == e.post_ar:
+            report(a, "al_d", "error", f"ar{e.alu_ar} is written by the address ALU and post-incremented "
+                   "in the same microinstruction")
+
+    # loop regions
+    loops = []   # (loop_addr, start, end)
+    for a, e in enumerate(eff):
+        if e.seq == SeqOp.LOOP:
+            if e.target <= a:
+                report(a, "sq_target", "error", "a loop's end must come after its loop instruction")
+                continue
+            if e.target >= n:
+                report(a, "sq_target", "error", "loop end is beyond the program")
+                continue
+            if e.count == 0:
+                report(a, "sq_count", "error", "loop count 0 is not allowed (1..65535)")
+            loops.append((a, a + 1, e.target))
+    for la, s, end in loops:
+        for b in range(max(s, end - 2), end + 1):
+            if eff[b].seq != SeqOp.NEXT:
+                report(b, "sq_op", "error",
+                       f"no sequencer operation is allowed in the last 3 microinstructions of a loop body "
+                       f"(the loop at {_loc(infos, la)} ends at {_loc(infos, end)})")
+        depth = sum(1 for _, s2, e2 in loops if s2 <= s and end <= e2)
+        if depth > isa.LOOP_DEPTH:
+            report(la, None, "error", f"loops nested {depth} deep; the loop stack holds {isa.LOOP_DEPTH}")
+        for lb, s2, e2 in loops:
+            if lb == la:
+                continue
+            if s < s2 <= end < e2:
+                report(lb, None, "error", f"loop overlaps the loop at {_loc(infos, la)} without nesting in it")
+            if s2 <= s and e2 == end and lb < la:
+                report(la, "sq_target", "error", f"an inner loop may not end on the same microinstruction as "
+                       f"the loop at {_loc(infos, lb)}")
+    for a, e in enumerate(eff):
+        if e.seq in (SeqOp.BR, SeqOp.CALL):
+            if e.target >= n:
+                report(a, "sq_target", "error", f"target {e.target} holds no microinstruction")
+                continue
+            for la, s, end in loops:
+                inside_a = s <= a <= end
+                inside_t = s <= e.target <= end
+                if e.seq == SeqOp.BR and inside_a != inside_t:
+                    what = "into" if inside_t else "out of"
+                    report(a, "sq_target", "error", f"branch {what} the body of the loop at {_loc(infos, la)}")
+                elif e.seq == SeqOp.CALL and inside_t and not inside_a:
+                    report(a, "sq_target", "error", f"call into the body of the loop at {_loc(infos, la)}")
+        if e.seq == SeqOp.RET:
+            for la, s, end in loops:
+                if s <= a <= end:
+                    report(a, None, "error", f"ret inside the body of the loop at {_loc(infos, la)}")
+    if any(d.severity == "error" for d in diags):
+        return diags
+
+    loop_end = {}
+    for la, s, end in loops:
+        loop_end.setdefault(end, []).append(s)
+
+    def intra_succ(a):
+        """Successors within a subroutine (a CALL continues after its return)."""
+        e = eff[a]
+        out = []
+        if e.seq == SeqOp.HALT or e.seq == SeqOp.RET:
+            return out
+        if e.seq == SeqOp.BR:
+            out.append(e.target)
+            if e.cond != Cond.ALWAYS:
+                out.append(a + 1)
+        elif e.seq == SeqOp.CALL:
+            out.append(a + 1)
+        else:
+            out.append(a + 1)
+            out += loop_end.get(a, [])
+        return out
+
+    # which RETs return to which call sites
+    ret_sites = {}
+    for a, e in enumerate(eff):
+        if e.seq == SeqOp.CALL and e.target < n:
+            stack, vis = [e.target], set()
+            while stack:
+                b = stack.pop()
+                if b in vis or not 0 <= b < n:
+                    continue
+                vis.add(b)
+                if eff[b].seq == SeqOp.RET:
+                    ret_sites.setdefault(b, []).append(a + 1)
+                stack += intra_succ(b)
+
+    def succ(a):
+        e = eff[a]
+        if e.seq == SeqOp.HALT:
+            return []
+        if e.seq == SeqOp.BR:
+            out = [(e.target, 1 + bp)]
+            if e.cond != Cond.ALWAYS:
+                out.append((a + 1, 1))
+            return out
+        if e.seq == SeqOp.CALL:
+            return [(e.target, 1 + bp)]
+        if e.seq == SeqOp.RET:
+            return [(r, 1 + bp) for r in ret_sites.get(a, [])]
+        out = [(a + 1, 1)]
+        out += [(s, 1) for s in loop_end.get(a, [])]
+        return out
+
+    def mnem(addr, fld):
+        for reg, port, L, f, m in eff[addr].writes:
+            if f == fld:
+                return m
+        return "?"
+
+    # dataflow: state = (frozenset of (reg, port, rem, producer_addr, field), div_rem, div_prod)
+    states = {}
+    work = []
+    if 0 <= entry < n:
+        states[entry] = (frozenset(), 0, None)
+        work.append(entry)
+    while work:
+        a = work.pop()
+        pend, div_rem, div_prod = states[a]
+        e = eff[a]
+        # hazards at issue (report each distinct problem once)
+        for reg, fld in e.reads:
+            for (r, port, rem, prod, pf) in pend:
+                if r == reg:
+                    report(a, fld, "error", f"f{reg} is read {rem} cycle{'s' if rem != 1 else ''} before the "
+                           f"result of '{mnem(prod, pf)}' at {_loc(infos, prod)} is available")
+        if e.fcc_read:
+            for (r, port, rem, prod, pf) in pend:
+                if r == _FCC:
+                    report(a, "sq_cond", "error", f"fcc is read {rem} cycle{'s' if rem != 1 else ''} before the "
+                           f"compare at {_loc(infos, prod)} writes it")
+        if e.div is not None and div_rem > 0:
+            report(a, "x_op", "error",
+                   f"the divide/sqrt unit is busy for {div_rem} more cycle{'s' if div_rem != 1 else ''} with the "
+                   f"operation issued at {_loc(infos, div_prod)}")
+        new = []
+        for reg, port, L, fld, m in e.writes:
+            for (r, p2, rem, prod, pf) in pend:
+                if p2 == port and rem == L:
+                    report(a, fld, "error", f"write port {port.name} already takes the result of "
+                           f"'{mnem(prod, pf)}' at {_loc(infos, prod)} in that cycle")
+                elif r == reg and rem == L:
+                    report(a, fld, "error", f"f{reg} is written twice in one cycle (also by "
+                           f"'{mnem(prod, pf)}' at {_loc(infos, prod)})")
+                elif r == reg and rem > L:
+                    report(a, fld, "warning", f"f{reg} is written out of order: the earlier "
+                           f"'{mnem(prod, pf)}' at {_loc(infos, prod)} lands {rem - L} cycle(s) later")
+            for (r2, p2, L2, f2) in new:
+                if r2 == reg and L2 == L:
+                    report(a, fld, "error", f"f{reg} is written twice in one cycle by this microinstruction")
+                elif p2 == port and L2 == L:
+                    report(a, fld, "error", f"write port {port.name} takes two results in one cycle")
+            new.append((reg, port, L, fld))
+        fcc_new = e.fcc_write
+        if fcc_new is not None:
+            for (r, p2, rem, prod, pf) in pend:
+                if r == _FCC and rem > fcc_new[0]:
+                    report(a, None, "warning", f"fcc is written out of order (the compare at "
+                           f"{_loc(infos, prod)} lands later)")
+        out_div = (div_interval if e.div is not None else div_rem)
+        out_div_prod = a if e.div is not None else div_prod
+        for b, adv in succ(a):
+            if not 0 <= b < n:
+                continue
+            p_out = {(r, p, rem - adv, prod, pf) for (r, p, rem, prod, pf) in pend if rem - adv > 0}
+            for reg, port, L, fld in new:
+                if L - adv > 0:
+                    p_out.add((reg, port, L - adv, a, fld))
+            if fcc_new is not None and fcc_new[0] - adv > 0:
+                p_out.add((_FCC, None, fcc_new[0] - adv, a, "fcc"))
+            d_out = max(out_div - adv, 0)
+            dp = out_div_prod if d_out else None
+            old = states.get(b)
+            if old is None:
+                merged = (frozenset(p_out), d_out, dp)
+            else:
+                u = old[0] | p_out
+                if d_out > old[1]:
+                    merged = (u, d_out, dp)
+                else:
+                    merged = (u, old[1], old[2])
+            if merged != old:
+                states[b] = merged
+                work.append(b)
+    return diags

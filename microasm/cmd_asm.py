@@ -1,0 +1,332 @@
+"""``microasm asm``, ``microasm disasm`` and ``microasm run``."""
+
+import json
+import os
+import struct
+import sys
+import tempfile
+from pathlib import Path
+
+from rtl import isa
+
+from .assembler import assemble_file
+from .disasm import disassemble, disassemble_word
+from .errors import UsageError
+from .image import Image
+
+ENGINES = ("iss", "amaranth", "verilator")
+ROUNDING = {"rne": isa.RoundingMode.RNE, "rtz": isa.RoundingMode.RTZ, "rdn": isa.RoundingMode.RDN,
+            "rup": isa.RoundingMode.RUP}
+
+
+def register(sub):
+    p = sub.add_parser("asm", help="assemble a .uasm program",
+                       description="Assemble FILE.uasm. Writes IMAGE.hex (microcode, $readmemh), IMAGE.data.hex "
+                                   "(initial data memory), a bundle (.json) and a listing (.lst) beside it unless "
+                                   "told otherwise. Nothing is written when there are errors (exit status 2).")
+    p.add_argument("file", metavar="FILE.uasm")
+    p.add_argument("-o", "--output", metavar="IMAGE.hex", help="microcode hex file (default: FILE.hex)")
+    p.add_argument("--bundle", metavar="PATH", help="bundle path (default: IMAGE.json)")
+    p.add_argument("--listing", metavar="PATH", help="listing path (default: IMAGE.lst)")
+    p.add_argument("--data-hex", metavar="PATH", help="data-memory hex path (default: IMAGE.data.hex)")
+    p.add_argument("--no-extra", action="store_true", help="write only IMAGE.hex")
+    _common_build(p)
+    p.set_defaults(handler=cmd_asm)
+
+    p = sub.add_parser("disasm", help="disassemble a microcode image",
+                       description="Print the assembly of IMAGE (a .hex microcode file or a .json bundle) on "
+                                   "standard output; it assembles back to the identical image.")
+    p.add_argument("file", metavar="IMAGE")
+    p.add_argument("--format", choices=list(isa.FORMATS), default=None,
+                   help="number format of a .hex image (default binary32; bundles record it)")
+    p.set_defaults(handler=cmd_disasm)
+
+    p = sub.add_parser("run", help="run a program to halt",
+                       description="Run FILE (.uasm source, .json bundle or .hex microcode) on an engine and print "
+                                   "cycles to halt, halt reason, IEEE flags and the requested symbols and memory.")
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--engine", choices=ENGINES, default="iss", help="iss (default), amaranth or verilator")
+    p.add_argument("--json", action="store_true", help="print one JSON object (has a 'cycles' field)")
+    p.add_argument("--sym", action="append", default=[], metavar="NAME", help="print a data symbol (repeatable)")
+    p.add_argument("--mem", action="append", default=[], metavar="START:LEN", help="print a memory range")
+    p.add_argument("--regs", action="store_true", help="print the f- and address registers")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=V1,V2,...",
+                   help="write float values into a data symbol before the run")
+    p.add_argument("--rounding", choices=list(ROUNDING), default="rne", help="dynamic rounding mode (MODE CSR)")
+    p.add_argument("--ftz", action="store_true", help="fast mode: flush subnormals to zero")
+    p.add_argument("--cycle-limit", type=_nonneg, default=0, metavar="N", help="CYCLE_LIMIT CSR (0 = none)")
+    p.add_argument("--vcd", metavar="PATH", nargs="?", const="", default=None,
+                   help="write a waveform (amaranth/verilator engines; default location sim_out/)")
+    _common_build(p)
+    p.set_defaults(handler=cmd_run)
+
+
+def _nonneg(text):
+    try:
+        v = int(text, 0)
+    except ValueError:
+        raise UsageError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise UsageError(f"must not be negative: {text}")
+    return v
+
+
+def _depth(text):
+    v = _nonneg(text)
+    if v < 2 or v > 65536 or v & (v - 1):
+        raise UsageError(f"memory depth must be a power of two between 2 and 65536, not {text}")
+    return v
+
+
+def _common_build(p):
+    p.add_argument("--format", choices=list(isa.FORMATS), default=None, help="number format (default binary32)")
+    p.add_argument("--ucode-depth", type=_depth, default=isa.DEFAULT_UCODE_DEPTH, metavar="N")
+    p.add_argument("--dmem-depth", type=_depth, default=isa.DEFAULT_DMEM_DEPTH, metavar="N")
+
+
+def _assemble(path, args):
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"cannot read {path}: no such file")
+    try:
+        image = assemble_file(p, fmt=args.format, ucode_depth=args.ucode_depth, dmem_depth=args.dmem_depth)
+    except OSError as e:
+        raise UsageError(f"cannot read {path}: {e.strerror}") from None
+    for w in image.warnings:
+        print(w.render(), file=sys.stderr)
+    return image
+
+
+def listing(image) -> str:
+    lines = [f"; RAP listing: {image.format}, {len(image.ucode)} microinstructions, {len(image.data)} data words"]
+    infos = getattr(image, "infos", {})
+    for addr, w in enumerate(image.ucode):
+        info = infos.get(addr)
+        src = f"{info.line.file}:{info.line.lineno}: {info.line.text.strip()}" if info else disassemble_word(w, image.fmt)
+        lines.append(f"{addr:04x}  {w:0{isa.HEX_DIGITS}x}  {src}")
+    if image.data:
+        lines.append("; data memory")
+        digits = image.fmt.width // 4
+        by_addr = {s.address: s.name for s in image.symbols.values() if s.section == "data"}
+        for a, v in enumerate(image.data):
+            lab = f"  {by_addr[a]}:" if a in by_addr else ""
+            lines.append(f"{a:04x}  {v:0{digits}x}  {_fmt_float(v, image.fmt)}{lab}")
+    lines.append("; symbols")
+    for s in sorted(image.symbols.values(), key=lambda s: (s.section, s.address, s.name)):
+        lines.append(f";   {s.name:<20} {s.section:<5} {s.address:#06x} size {s.size}")
+    return "\n".join(lines) + "\n"
+
+
+def _write_all(files):
+    """Write every (path, text) or nothing: temporary files first, then renames."""
+    tmps = []
+    try:
+        for path, text in files:
+            path = Path(path)
+            if path.parent and not path.parent.exists():
+                raise UsageError(f"cannot write {path}: directory {path.parent} does not exist")
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            tmps.append((tmp, path))
+        for tmp, path in tmps:
+            os.replace(tmp, path)
+        tmps = []
+    except OSError as e:
+        raise UsageError(f"cannot write output: {e.strerror}") from None
+    finally:
+        for tmp, _ in tmps:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+
+def cmd_asm(args):
+    image = _assemble(args.file, args)
+    out = Path(args.output) if args.output else Path(args.file).with_suffix(".hex")
+    stem = out.with_suffix("") if out.suffix == ".hex" else out
+    files = [(out, image.ucode_hex())]
+    if not args.no_extra:
+        files.append((Path(args.data_hex) if args.data_hex else stem.with_name(stem.name + ".data.hex"),
+                      image.data_hex()))
+        files.append((Path(args.bundle) if args.bundle else stem.with_suffix(".json"),
+                      json.dumps(image.to_json(), indent=1) + "\n"))
+        files.append((Path(args.listing) if args.listing else stem.with_suffix(".lst"), listing(image)))
+    if len({str(p) for p, _ in files}) != len(files) or any(Path(p).resolve() == Path(args.file).resolve()
+                                                              for p, _ in files):
+        raise UsageError("output paths must differ from each other and from the source")
+    _write_all(files)
+    return 0
+
+
+def load_image(path, args):
+    """A .uasm source, a .json bundle or a .hex microcode file."""
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"cannot read {path}: no such file")
+    if p.suffix == ".json":
+        try:
+            return Image.read_bundle(p)
+        except (ValueError, KeyError, TypeError) as e:
+            raise UsageError(f"{path}: not a valid RAP bundle ({e})") from None
+        except OSError as e:
+            raise UsageError(f"cannot read {path}: {e.strerror}") from None
+    if p.suffix == ".hex":
+        try:
+            img = Image.from_ucode_hex(p.read_text(), fmt=getattr(args, "format", None) or "binary32", where=str(p))
+        except ValueError as e:
+            raise UsageError(str(e)) from None
+        except (OSError, UnicodeDecodeError):
+            raise UsageError(f"cannot read {path}: not a text file") from None
+        if hasattr(args, "ucode_depth"):
+            img.ucode_depth, img.dmem_depth = args.ucode_depth, args.dmem_depth
+        if len(img.ucode) > img.ucode_depth:
+            raise UsageError(f"{path}: {len(img.ucode)} words do not fit in microcode memory ({img.ucode_depth})")
+        return img
+    return _assemble(p, args)
+
+
+def cmd_disasm(args):
+    image = load_image(args.file, args)
+    sys.stdout.write(disassemble(image))
+    return 0
+
+
+def _fmt_float(bits, fmt):
+    if fmt.width == 32:
+        return repr(struct.unpack("<f", struct.pack("<I", bits & 0xFFFFFFFF))[0])
+    return repr(struct.unpack("<d", struct.pack("<Q", bits))[0])
+
+
+def _float_bits(text, fmt, what):
+    from .floats import literal_to_bits
+    t = text.strip()
+    neg = t.startswith("-")
+    body = t.lstrip("+-")
+    try:
+        if body.lower().startswith("0x"):
+            v = int(body, 16)
+            if neg or v >> fmt.width:
+                raise ValueError
+            return v
+        return literal_to_bits(body, fmt, neg)
+    except (ValueError, ZeroDivisionError):
+        raise UsageError(f"{what}: not a float value: {text!r}") from None
+
+
+def apply_sets(image, sets):
+    for item in sets:
+        name, eq, values = item.partition("=")
+        if not eq:
+            raise UsageError(f"--set expects NAME=V1,V2,..., not {item!r}")
+        sym = image.symbols.get(name)
+        if sym is None or sym.section != "data":
+            raise UsageError(f"--set: no data symbol named {name!r}")
+        vals = [_float_bits(v, image.fmt, f"--set {name}") for v in values.split(",")] if values else []
+        if len(vals) > sym.size:
+            raise UsageError(f"--set {name}: {len(vals)} values do not fit in its {sym.size} words")
+        end = sym.address + len(vals)
+        if len(image.data) < end:
+            image.data.extend([0] * (end - len(image.data)))
+        image.data[sym.address:end] = vals
+
+
+def _ranges(image, args):
+    out = []
+    for name in args.sym:
+        sym = image.symbols.get(name)
+        if sym is None or sym.section != "data":
+            raise UsageError(f"--sym: no data symbol named {name!r}")
+        out.append((name, sym.address, sym.size))
+    for spec in args.mem:
+        start, colon, length = spec.partition(":")
+        try:
+            s, n = int(start, 0), int(length, 0) if colon else 1
+        except ValueError:
+            raise UsageError(f"--mem expects START:LEN, not {spec!r}") from None
+        if s < 0 or n < 1 or s + n > image.dmem_depth:
+            raise UsageError(f"--mem {spec}: outside data memory (0..{image.dmem_depth - 1})")
+        out.append((f"mem[{s}:{s + n}]", s, n))
+    return out
+
+
+def run_image(image, engine, *, rounding, ftz, cycle_limit, vcd=None):
+    if engine == "iss":
+        from golden.iss import run
+        try:
+            return run(image, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit)
+        except RuntimeError as e:
+            raise UsageError(f"{e}; use --cycle-limit") from None
+    try:
+        from rtl import engines
+    except ModuleNotFoundError as e:
+        raise UsageError(f"engine '{engine}' is not available ({e})") from None
+    return engines.run(image, engine=engine, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, vcd=vcd)
+
+
+def flag_names(flags):
+    return [f.name for f in isa.Flag if flags & f]
+
+
+def cmd_run(args):
+    image = load_image(args.file, args)
+    if args.vcd is not None and args.engine == "iss":
+        raise UsageError("--vcd needs --engine amaranth or --engine verilator")
+    apply_sets(image, args.set)
+    ranges = _ranges(image, args)
+    vcd = None
+    if args.vcd is not None:
+        vcd = args.vcd or str(Path("sim_out") / (Path(args.file).stem + f"_{args.engine}.vcd"))
+        if not Path(vcd).parent.exists():
+            if Path(vcd).parent == Path("sim_out"):
+                Path("sim_out").mkdir()
+            else:
+                raise UsageError(f"cannot write {vcd}: directory {Path(vcd).parent} does not exist")
+    res = run_image(image, args.engine, rounding=ROUNDING[args.rounding], ftz=args.ftz,
+                    cycle_limit=args.cycle_limit, vcd=vcd)
+    fmt = image.fmt
+    digits = fmt.width // 4
+    if args.json:
+        obj = {
+            "engine": args.engine, "format": fmt.name, "cycles": res.cycles,
+            "halt_reason": res.halt_reason.name, "halt_pc": res.halt_pc,
+            "flags": res.flags, "flag_names": flag_names(res.flags),
+            "memory": {name: {"address": a, "bits": [f"{v:0{digits}x}" for v in res.dmem[a:a + n]],
+                              "values": [_json_float(v, fmt) for v in res.dmem[a:a + n]]}
+                       for name, a, n in ranges},
+        }
+        if args.regs:
+            obj["fregs"] = [f"{v:0{digits}x}" for v in res.fregs]
+            obj["aregs"] = list(res.aregs)
+        if vcd:
+            obj["vcd"] = vcd
+        print(json.dumps(obj, indent=1))
+        return 0
+    print(f"engine:      {args.engine}")
+    print(f"cycles:      {res.cycles}")
+    print(f"halt:        {res.halt_reason.name} at {res.halt_pc}")
+    print(f"flags:       {res.flags:#04x} {' '.join(flag_names(res.flags)) or '-'}")
+    for name, a, n in ranges:
+        vals = res.dmem[a:a + n]
+        print(f"{name} @ {a}:")
+        for k, v in enumerate(vals):
+            print(f"  [{k}] {v:0{digits}x}  {_fmt_float(v, fmt)}")
+    if args.regs:
+        for r in range(isa.NUM_FREGS):
+            print(f"  f{r:<3} {res.fregs[r]:0{digits}x}  {_fmt_float(res.fregs[r], fmt)}")
+        print("  " + " ".join(f"ar{k}={v}" for k, v in enumerate(res.aregs)))
+    if vcd:
+        print(f"waveform:    {vcd}")
+    return 0
+
+
+def _json_float(bits, fmt):
+    import math
+    x = float(_fmt_float(bits, fmt))
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return x
+
