@@ -42,7 +42,8 @@ class RunResult:
 
 
 def _fp_tables(fmt):
-    from golden import cordic, softfloat as sf
+    from golden import cordic
+    from golden import softfloat as sf
     F = fmt
     b64 = fmt.width == 64
 
@@ -134,7 +135,6 @@ class ISS:
             max_cycles=None) -> RunResult:
         """Run to halt.  ``max_cycles`` (a simulator guard, default 10 million) raises
         RuntimeError; ``cycle_limit`` is the architectural CYCLE_LIMIT CSR."""
-        fmt = self.fmt
         prog = self.prog
         nprog = len(prog)
         depth = self.depth
@@ -174,8 +174,8 @@ class ISS:
                         else:
                             regs[reg] = value
                         flags |= fl
-            if cycle_limit and t >= cycle_limit:
-                halt = (HaltReason.CYCLE_LIMIT, pc, t)
+            if cycle_limit and t >= cycle_limit:      # the counter reached the limit (maybe in a bubble)
+                halt = (HaltReason.CYCLE_LIMIT, pc, cycle_limit)
                 break
             if not 0 <= pc < depth:
                 halt = (HaltReason.PC_RANGE, pc, t)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rtl import isa
-from rtl.isa import AddrMode, MemOp, SeqOp
+from rtl.isa import AddrMode, MemOp
 
 from .checker import check_program
 from .errors import Diagnostic, SourceError
@@ -68,7 +68,11 @@ class _Err(Exception):
 
 
 class Assembler:
-    def __init__(self, fmt=None, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
+    def __init__(self, fmt=None, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH,
+                 check=True):
+        """``check=False`` skips the static timing checker (encoding and range checks remain):
+        for hardware tests that deliberately break the exposed-pipeline rules."""
+        self.check = check
         self.cli_format = fmt
         self.ucode_depth = ucode_depth
         self.dmem_depth = dmem_depth
@@ -283,7 +287,7 @@ class Assembler:
                 self.error(eline, e.col, e.text)
         if self.diags:
             return None
-        for d in check_program(ucode, infos, self.fmt, start, self.ucode_depth):
+        for d in (check_program(ucode, infos, self.fmt, start, self.ucode_depth) if self.check else ()):
             (self.diags if d.severity == "error" else self.warnings).append(d)
         if self.diags:
             return None

@@ -188,7 +188,7 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
         return diags
 
     loop_end = {}
-    for la, s, end in loops:
+    for _la, s, end in loops:
         loop_end.setdefault(end, []).append(s)
 
     def intra_succ(a):
@@ -240,7 +240,7 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
         return out
 
     def mnem(addr, fld):
-        for reg, port, L, f, m in eff[addr].writes:
+        for _reg, _port, _L, f, m in eff[addr].writes:
             if f == fld:
                 return m
         return "?"
@@ -257,12 +257,12 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
         e = eff[a]
         # hazards at issue (report each distinct problem once)
         for reg, fld in e.reads:
-            for (r, port, rem, prod, pf) in pend:
+            for (r, _port, rem, prod, pf) in pend:
                 if r == reg:
                     report(a, fld, "error", f"f{reg} is read {rem} cycle{'s' if rem != 1 else ''} before the "
                            f"result of '{mnem(prod, pf)}' at {_loc(infos, prod)} is available")
         if e.fcc_read:
-            for (r, port, rem, prod, pf) in pend:
+            for (r, _port, rem, prod, _pf) in pend:
                 if r == _FCC:
                     report(a, "sq_cond", "error", f"fcc is read {rem} cycle{'s' if rem != 1 else ''} before the "
                            f"compare at {_loc(infos, prod)} writes it")
@@ -271,7 +271,7 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                    f"the divide/sqrt unit is busy for {div_rem} more cycle{'s' if div_rem != 1 else ''} with the "
                    f"operation issued at {_loc(infos, div_prod)}")
         new = []
-        for reg, port, L, fld, m in e.writes:
+        for reg, port, L, fld, _m in e.writes:
             for (r, p2, rem, prod, pf) in pend:
                 if p2 == port and rem == L:
                     report(a, fld, "error", f"write port {port.name} already takes the result of "
@@ -282,7 +282,7 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                 elif r == reg and rem > L:
                     report(a, fld, "warning", f"f{reg} is written out of order: the earlier "
                            f"'{mnem(prod, pf)}' at {_loc(infos, prod)} lands {rem - L} cycle(s) later")
-            for (r2, p2, L2, f2) in new:
+            for (r2, p2, L2, _f2) in new:
                 if r2 == reg and L2 == L:
                     report(a, fld, "error", f"f{reg} is written twice in one cycle by this microinstruction")
                 elif p2 == port and L2 == L:
@@ -290,7 +290,7 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
             new.append((reg, port, L, fld))
         fcc_new = e.fcc_write
         if fcc_new is not None:
-            for (r, p2, rem, prod, pf) in pend:
+            for (r, _p2, rem, prod, _pf) in pend:
                 if r == _FCC and rem > fcc_new[0]:
                     report(a, None, "warning", f"fcc is written out of order (the compare at "
                            f"{_loc(infos, prod)} lands later)")

@@ -102,7 +102,10 @@ def listing(image) -> str:
     infos = getattr(image, "infos", {})
     for addr, w in enumerate(image.ucode):
         info = infos.get(addr)
-        src = f"{info.line.file}:{info.line.lineno}: {info.line.text.strip()}" if info else disassemble_word(w, image.fmt)
+        if info:
+            src = f"{info.line.file}:{info.line.lineno}: {info.line.text.strip()}"
+        else:
+            src = disassemble_word(w, image.fmt)
         lines.append(f"{addr:04x}  {w:0{isa.HEX_DIGITS}x}  {src}")
     if image.data:
         lines.append("; data memory")
@@ -188,6 +191,8 @@ def load_image(path, args):
 
 
 def cmd_disasm(args):
+    if Path(args.file).suffix not in (".hex", ".json"):
+        raise UsageError(f"{args.file}: disasm reads a microcode image (.hex) or a bundle (.json)")
     image = load_image(args.file, args)
     sys.stdout.write(disassemble(image))
     return 0

@@ -1,0 +1,82 @@
+"""The ISA definition is self-consistent and the generated reference table is current."""
+
+import subprocess
+import sys
+
+import pytest
+
+from rtl import isa
+
+from .conftest import ROOT
+
+
+def test_docs_isa_table_is_current():
+    committed = (ROOT / "docs" / "isa.md").read_text()
+    assert committed == isa.markdown_tables(), \
+        "docs/isa.md is stale: regenerate it with `python -m rtl.isa --markdown > docs/isa.md`"
+
+
+def test_markdown_cli_matches_function():
+    out = subprocess.run([sys.executable, "-m", "rtl.isa", "--markdown"], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout
+    assert out == isa.markdown_tables()
+
+
+def test_field_layout():
+    assert isa.WORD_BITS == sum(f.width for f in isa.FIELDS)
+    assert len({f.name for f in isa.FIELDS}) == len(isa.FIELDS)
+    for f in isa.FIELDS:
+        if f.enum is not None:
+            assert max(f.enum) < (1 << f.width), f.name
+    assert isa.amaranth_layout().size == isa.WORD_BITS
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_encode_decode_roundtrip(seed):
+    import random
+    rng = random.Random(seed)
+    fields = {f.name: rng.randrange(1 << f.width) for f in isa.FIELDS}
+    word = isa.encode(fields)
+    assert isa.decode(word) == fields
+    assert word < (1 << isa.WORD_BITS)
+
+
+def test_encode_rejects_out_of_range():
+    with pytest.raises(ValueError, match="field a_d value 64 does not fit in 6 bits"):
+        isa.encode({"a_d": 64})
+
+
+def test_register_fields_cover_register_files():
+    for f in isa.FIELDS:
+        if f.name in ("a_d", "a_s1", "a_s2", "m_d", "x_d", "x_d2", "mem_r"):
+            assert (1 << f.width) == isa.NUM_FREGS
+        if f.name in ("mem_ar", "al_d", "al_s"):
+            assert (1 << f.width) == isa.NUM_AREGS
+
+
+def test_every_op_has_a_unit_and_latency():
+    for op in isa.OPS:
+        unit = isa.UNITS[op.unit]
+        for fmt in isa.FORMATS:
+            assert unit.latency[fmt] >= 1
+            assert unit.interval[fmt] >= 1
+        assert op.slot in isa.SLOT_PREFIX
+
+
+def test_latency_bounds_of_the_issues():
+    # issue 3: add <= 4, mul <= 4, convert <= 3, compare <= 2, div/sqrt <= 16 / 30; issue 4: CORDIC <= 32 / 60
+    for fmt in isa.FORMATS:
+        assert isa.latency("fadd", fmt) <= 4
+        assert isa.latency("fmul", fmt) <= 4
+        assert isa.latency("fcvt", fmt) <= 3
+        assert isa.latency("fcmp", fmt) <= 2
+    assert isa.latency("fdiv", "binary32") <= 16 and isa.latency("fdiv", "binary64") <= 30
+    assert isa.latency("cordic", "binary32") <= 32 and isa.latency("cordic", "binary64") <= 60
+    for unit in ("fadd", "fmul", "fcvt", "fcmp", "cordic"):
+        assert isa.UNITS[unit].pipelined and isa.issue_interval(unit) == 1
+
+
+def test_formats():
+    assert isa.BINARY32.default_nan == 0x7FC00000
+    assert isa.BINARY64.default_nan == 0x7FF8000000000000
+    assert isa.BINARY32.bias == 127 and isa.BINARY64.bias == 1023
