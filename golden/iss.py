@@ -7,6 +7,7 @@ Use :func:`run` for one run, or :class:`ISS` to predecode an image once and run 
 with different data.
 """
 
+import operator
 from dataclasses import dataclass, field
 
 from rtl import isa
@@ -18,6 +19,35 @@ __all__ = ["RunResult", "ISS", "run"]
 _PORT_ORDER = {p: i for i, p in enumerate((WritePort.C2, WritePort.C, WritePort.D, WritePort.M,
                                            WritePort.A, WritePort.L))}
 _FCC = -1      # pseudo-register number of the FP condition
+_ORDER_C2 = _PORT_ORDER[WritePort.C2]
+_ORDER_L = _PORT_ORDER[WritePort.L]
+_BP = isa.BRANCH_PENALTY
+_CALL_DEPTH = isa.CALL_DEPTH
+_LOOP_DEPTH = isa.LOOP_DEPTH
+_first = operator.itemgetter(0)
+_SEQOP_BR = int(SeqOp.BR)
+_SEQOP_CALL = int(SeqOp.CALL)
+_SEQOP_RET = int(SeqOp.RET)
+_SEQOP_LOOP = int(SeqOp.LOOP)
+_SEQOP_HALT = int(SeqOp.HALT)
+_ALUOP_LDI = int(AluOp.LDI)
+_ALUOP_ADDI = int(AluOp.ADDI)
+_ALUOP_ADD = int(AluOp.ADD)
+_ALUOP_SUB = int(AluOp.SUB)
+_ALUOP_CMPI = int(AluOp.CMPI)
+_ALUOP_STRIDE = int(AluOp.STRIDE)
+_ALUOP_LDLI = int(AluOp.LDLI)
+_MEMOP_LD = int(MemOp.LD)
+_MEMOP_ST = int(MemOp.ST)
+_ADDRMODE_INDEXED = int(AddrMode.INDEXED)
+_ADDRMODE_POSTINC = int(AddrMode.POSTINC)
+_COND_ALWAYS = int(Cond.ALWAYS)
+_COND_Z = int(Cond.Z)
+_COND_NZ = int(Cond.NZ)
+_COND_N = int(Cond.N)
+_COND_NN = int(Cond.NN)
+_COND_FT = int(Cond.FT)
+_COND_FF = int(Cond.FF)
 
 
 @dataclass
@@ -45,14 +75,15 @@ def _fp_tables(fmt):
     from golden import cordic
     from golden import softfloat as sf
     F = fmt
+    o = sf.ops(fmt)          # per-format functions: the hot ones are called directly
     b64 = fmt.width == 64
 
     def cmp(fn, signaling):
         return lambda a, b, rm, ftz: fn(F, a, b, signaling=signaling, ftz=ftz)
 
     aops = {
-        AOp.ADD: ("fadd", lambda a, b, rm, ftz: sf.add(F, a, b, rm, ftz)),
-        AOp.SUB: ("fadd", lambda a, b, rm, ftz: sf.sub(F, a, b, rm, ftz)),
+        AOp.ADD: ("fadd", o.add),
+        AOp.SUB: ("fadd", o.sub),
         AOp.MIN: ("fcmp", lambda a, b, rm, ftz: sf.minimum_number(F, a, b, ftz)),
         AOp.MAX: ("fcmp", lambda a, b, rm, ftz: sf.maximum_number(F, a, b, ftz)),
         AOp.ABS: ("fsgn", lambda a, b, rm, ftz: sf.abs_(F, a)),
@@ -72,14 +103,14 @@ def _fp_tables(fmt):
         aops[AOp.FTOD] = ("fcvt", lambda a, b, rm, ftz: sf.f32_to_f64(a & 0xFFFFFFFF, ftz))
         aops[AOp.DTOF] = ("fcvt", lambda a, b, rm, ftz: sf.f64_to_f32(a, rm, ftz))
     xops = {
-        XOp.DIV: ("fdiv", lambda a, b, rm, ftz: sf.div(F, a, b, rm, ftz)),
+        XOp.DIV: ("fdiv", o.div),
         XOp.SQRT: ("fdiv", lambda a, b, rm, ftz: sf.sqrt(F, a, rm, ftz)),
         XOp.SIN: ("cordic", lambda a, b, rm, ftz: cordic.sin(F, a, ftz)),
         XOp.COS: ("cordic", lambda a, b, rm, ftz: cordic.cos(F, a, ftz)),
         XOp.SINCOS: ("cordic", lambda a, b, rm, ftz: cordic.sincos(F, a, ftz)),
         XOp.ATAN2: ("cordic", lambda a, b, rm, ftz: cordic.atan2(F, a, b, ftz)),
     }
-    mul = ("fmul", lambda a, b, rm, ftz: sf.mul(F, a, b, rm, ftz))
+    mul = ("fmul", o.mul)
     return aops, xops, mul
 
 
@@ -108,17 +139,17 @@ class ISS:
             a_op = f["a_op"]
             if a_op in aops.keys():
                 unit, fn = aops[AOp(a_op)]
-                slots.append(("a", fn, lat[unit], WritePort.A, f["a_d"], None, f["a_s1"], f["a_s2"],
+                slots.append(("a", fn, lat[unit], _PORT_ORDER[WritePort.A], f["a_d"], None, f["a_s1"], f["a_s2"],
                               f["a_rm"], AOp(a_op) in _COMPARES))
             if f["m_op"] == MOp.MUL:
-                slots.append(("m", mul[1], lat["fmul"], WritePort.M, f["m_d"], None, f["m_s1"], f["m_s2"],
+                slots.append(("m", mul[1], lat["fmul"], _PORT_ORDER[WritePort.M], f["m_d"], None, f["m_s1"], f["m_s2"],
                               f["m_rm"], False))
             x_op = f["x_op"]
             if x_op in xops.keys():
                 unit, fn = xops[XOp(x_op)]
                 port = WritePort.D if unit == "fdiv" else WritePort.C
                 d2 = f["x_d2"] if x_op == XOp.SINCOS else None
-                slots.append(("d" if unit == "fdiv" else "c", fn, lat[unit], port, f["x_d"], d2,
+                slots.append(("d" if unit == "fdiv" else "c", fn, lat[unit], _PORT_ORDER[port], f["x_d"], d2,
                               f["x_s1"], f["x_s2"], f["x_rm"], False))
             mem = None
             if f["mem_op"] in (MemOp.LD, MemOp.ST):
@@ -167,7 +198,8 @@ class ISS:
                 applied += 1
                 ws = pending.pop(applied, None)
                 if ws:
-                    ws.sort(key=lambda w: w[0])
+                    if len(ws) > 1:
+                        ws.sort(key=_first)
                     for _, reg, value, fl in ws:
                         if reg == _FCC:
                             fcc = value
@@ -191,11 +223,11 @@ class ISS:
                 res = fn(regs[s1], regs[s2], rm, ftz)
                 land = t + L
                 lst = pending.setdefault(land, [])
-                order = _PORT_ORDER[port]
+                order = port
                 if is_cmp:
                     entries = [(order, _FCC, bool(res[0]), res[1])]
                 elif d2 is not None:
-                    entries = [(order, d, res[0], res[2]), (_PORT_ORDER[WritePort.C2], d2, res[1], 0)]
+                    entries = [(order, d, res[0], res[2]), (_ORDER_C2, d2, res[1], 0)]
                 else:
                     entries = [(order, d, res[0], res[1])]
                 if kind == "d":
@@ -213,37 +245,37 @@ class ISS:
             if memop is not None:
                 mop, r, a, mode, off = memop
                 base = ar[a]
-                addr = (base + off + (li if mode == AddrMode.INDEXED else 0)) & 0xFFFF
+                addr = (base + off + (li if mode == _ADDRMODE_INDEXED else 0)) & 0xFFFF
                 addr &= dmask
-                if mop == MemOp.LD:
+                if mop == _MEMOP_LD:
                     land = t + self.lat_load
-                    pending.setdefault(land, []).append((_PORT_ORDER[WritePort.L], r, mem[addr], 0))
+                    pending.setdefault(land, []).append((_ORDER_L, r, mem[addr], 0))
                     if land > last_land:
                         last_land = land
                 else:
                     mem[addr] = regs[r]
-                if mode == AddrMode.POSTINC and a != 0:
+                if mode == _ADDRMODE_POSTINC and a != 0:
                     new_ar = (a, (base + st[a]) & 0xFFFF)
             # --- address ALU
             alu_write = None
             if alu is not None:
                 op, d, s, imm = alu
                 res = None
-                if op == AluOp.LDI:
+                if op == _ALUOP_LDI:
                     res = imm
-                elif op == AluOp.ADDI:
+                elif op == _ALUOP_ADDI:
                     res = (ar[s] + imm) & 0xFFFF
-                elif op == AluOp.ADD:
+                elif op == _ALUOP_ADD:
                     res = (ar[s] + ar[imm & 7]) & 0xFFFF
-                elif op == AluOp.SUB:
+                elif op == _ALUOP_SUB:
                     res = (ar[s] - ar[imm & 7]) & 0xFFFF
-                elif op == AluOp.CMPI:
+                elif op == _ALUOP_CMPI:
                     res = (ar[s] - imm) & 0xFFFF
                     d = None
-                elif op == AluOp.STRIDE:
+                elif op == _ALUOP_STRIDE:
                     if d != 0:
                         st[d] = imm
-                elif op == AluOp.LDLI:
+                elif op == _ALUOP_LDLI:
                     res = li & 0xFFFF
                 if res is not None:
                     if d:
@@ -258,31 +290,31 @@ class ISS:
             npc = pc + 1
             taken = False
             fault = None
-            if sop == SeqOp.BR:
-                taken = (cond == Cond.ALWAYS or (cond == Cond.Z and zf) or (cond == Cond.NZ and not zf)
-                         or (cond == Cond.N and nf) or (cond == Cond.NN and not nf)
-                         or (cond == Cond.FT and fcc) or (cond == Cond.FF and not fcc))
+            if sop == _SEQOP_BR:
+                taken = (cond == _COND_ALWAYS or (cond == _COND_Z and zf) or (cond == _COND_NZ and not zf)
+                         or (cond == _COND_N and nf) or (cond == _COND_NN and not nf)
+                         or (cond == _COND_FT and fcc) or (cond == _COND_FF and not fcc))
                 if taken:
                     npc = target
-            elif sop == SeqOp.CALL:
-                if len(calls) >= isa.CALL_DEPTH:
+            elif sop == _SEQOP_CALL:
+                if len(calls) >= _CALL_DEPTH:
                     fault = HaltReason.CALL_OVERFLOW
                 else:
                     calls.append(pc + 1)
                     npc = target
                     taken = True
-            elif sop == SeqOp.RET:
+            elif sop == _SEQOP_RET:
                 if not calls:
                     fault = HaltReason.RET_UNDERFLOW
                 else:
                     npc = calls.pop()
                     taken = True
-            elif sop == SeqOp.LOOP:
-                if len(loops) >= isa.LOOP_DEPTH:
+            elif sop == _SEQOP_LOOP:
+                if len(loops) >= _LOOP_DEPTH:
                     fault = HaltReason.LOOP_OVERFLOW
                 else:
                     loops.append([pc + 1, target, count, 0])
-            elif sop == SeqOp.HALT:
+            elif sop == _SEQOP_HALT:
                 fault = HaltReason.HALT
             if not taken and fault is None and loops and pc == loops[-1][1]:
                 top = loops[-1]
@@ -302,12 +334,12 @@ class ISS:
                 halt = (fault, pc, t + 1)
                 break
             pc = npc
-            t += 1 + (isa.BRANCH_PENALTY if taken else 0)
+            t += 1 + (_BP if taken else 0)
         reason, halt_pc, end = halt
         cycles = max(end, last_land)
         # drain: apply every write still in flight
         for land in sorted(pending):
-            ws = sorted(pending[land], key=lambda w: w[0])
+            ws = sorted(pending[land], key=_first)
             for _, reg, value, fl in ws:
                 if reg == _FCC:
                     fcc = value
