@@ -364,7 +364,7 @@ UNITS = {
     "fmul": Unit("fmul", WritePort.M, True, _both(4), _both(1), "IEEE multiply"),
     "fdiv": Unit("fdiv", WritePort.D, False, {"binary32": 16, "binary64": 30},
                  {"binary32": 16, "binary64": 30}, "divide and square root, digit recurrence"),
-    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 60}, _both(1),
+    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 31, "binary64": 53}, _both(1),
                    "circular CORDIC: sin, cos, sincos, atan2"),
     "load": Unit("load", WritePort.L, True, _both(2), _both(1), "data memory to register"),
     "store": Unit("store", None, True, _both(1), _both(1), "register to data memory"),

@@ -1,0 +1,448 @@
+"""Bit-exact model of the RAP CORDIC unit (``rtl/cordic.py``): sin, cos, sincos and atan2.
+
+Everything here is integer arithmetic on Python ints; the RTL performs the same operations on the
+same widths, so the two agree on every result bit and flag.  The algorithm (see ``docs/cordic.md``):
+
+* **sin / cos**.  ``|x| < 2**-T``: sin(x) = x, cos(x) = 1 (both correctly rounded, NX).  Otherwise
+  Payne-Hanek reduction: the integer significand ``M`` times a window of ``Lw`` bits of 2/pi chosen
+  by the exponent gives ``X = |x| * 2/pi mod 4`` with ``Ft`` fraction bits, exact to < 2 ulp of
+  ``2**-Ft`` for *every* finite input.  ``q`` = nearest integer mod 4, ``t = X - q`` (|t| <= 1/2,
+  quarter turns).  If ``|t| >= 2**-(T+1)``: circular rotation CORDIC on ``z0 = |t|`` with an
+  arctangent table in quarter turns gives cos and sin of ``r = |t| pi/2``.  Otherwise ("tiny r")
+  ``t`` is normalised and a linear-rotation CORDIC (a shift-add multiply on the same datapath)
+  computes ``r = t * pi/2`` with full relative precision: sin(r) = r, cos(r) = 1.
+* **atan2**.  C99 Annex F special cases; otherwise both operands are normalised.  If x > 0 and
+  ``ey - ex <= -(T+1)`` ("tiny ratio"), a linear-vectoring CORDIC (a shift-add divide) gives
+  ``y/x`` (= atan(y/x) to well below 1 ulp).  Otherwise the operands are aligned to a common
+  exponent and a circular vectoring CORDIC with a radian table gives ``theta = atan(|y|/|x|)``;
+  the result is ``theta`` or ``pi - theta`` with the sign of y.
+* All four modes run on one datapath of ``N`` iterations (x, y, z signed, ``F`` fraction bits, 2
+  integer bits), two iterations per pipeline stage.  Results are normalised and rounded to
+  nearest-even once (faithful rounding overall; the rounding mode is ignored).
+
+Flags: NV for sNaN inputs and for sin/cos of infinity; NX on every inexact result (all results
+except sin(+-0), cos(+-0), and atan2 cases with exact zero results); UF when a result is tiny
+after rounding (only sin of a subnormal and atan2 of tiny ratios); fast mode flushes subnormal
+inputs to zero and subnormal results to zero with UF|NX.
+"""
+
+import math
+
+import numpy as np
+
+from rtl.isa import BINARY32, BINARY64, FORMATS, Flag
+
+__all__ = ["PARAMS", "params", "sin", "cos", "sincos", "atan2", "vsin", "vcos", "vsincos", "vatan2",
+           "MODE_SC", "MODE_SC_TINY", "MODE_AT", "MODE_AT_TINY", "cordic_iterate"]
+
+NX, UF, NV = int(Flag.NX), int(Flag.UF), int(Flag.NV)
+
+# Datapath modes (2 bits): bit0 = vectoring, bit1 = linear.
+MODE_SC = 0        # circular rotation, quarter-turn angle table (sin/cos)
+MODE_AT = 1        # circular vectoring, radian angle table (atan2)
+MODE_SC_TINY = 2   # linear rotation: y = x0 * z0 (r = t * pi/2 for tiny reduced arguments)
+MODE_AT_TINY = 3   # linear vectoring: z = y0 / x0 (atan2 of tiny ratios)
+
+
+# --------------------------------------------------------------------------------------------
+# Exact constants from integer arithmetic
+# --------------------------------------------------------------------------------------------
+
+def _atan_inv(n, bits):
+    """atan(1/n) * 2**bits, truncated, for integer n >= 2 (Taylor series on integers)."""
+    total = 0
+    power = (1 << bits) // n
+    k = 0
+    n2 = n * n
+    while power:
+        term = power // (2 * k + 1)
+        total += -term if k & 1 else term
+        power //= n2
+        k += 1
+    return total
+
+
+def _pi_fixed(bits):
+    """pi * 2**bits truncated to an integer, within one unit (Machin's formula, 64 guard bits)."""
+    g = bits + 64
+    pi = 16 * _atan_inv(5, g) - 4 * _atan_inv(239, g)
+    return pi >> 64
+
+
+_PI_BITS = 1400
+_PI = _pi_fixed(_PI_BITS)          # pi * 2**1400, within one unit
+
+
+def _atan_pow2(k, bits):
+    """atan(2**-k) * 2**bits, truncated, within one unit."""
+    if k == 0:
+        return _pi_fixed(bits) >> 2
+    g = bits + 64
+    # atan(u) = u - u^3/3 + ..., u = 2**-k
+    total = 0
+    n = 0
+    while True:
+        e = k * (2 * n + 1)
+        if e > g:
+            break
+        term = (1 << (g - e)) // (2 * n + 1)
+        total += -term if n & 1 else term
+        n += 1
+    return total >> 64
+
+
+def _round_shift(v, s):
+    """round(v / 2**s) to nearest (ties up)."""
+    return (v + (1 << (s - 1))) >> s
+
+
+class _Params:
+    def __init__(self, fmt, T, N, F, Ft, g):
+        self.fmt = fmt
+        self.p = fmt.precision
+        self.fb = fmt.frac_bits
+        self.bias = fmt.bias
+        self.emin = 1 - fmt.bias                # unbiased exponent of the smallest normal
+        self.T = T                               # tiny threshold: |x| < 2**-T, |y/x| < 2**-T
+        self.N = N                               # CORDIC iterations
+        self.F = F                               # fraction bits of x, y, z
+        self.W = F + 3                           # width of x, y, z (signed, |v| < 4)
+        self.Ft = Ft                             # fraction bits of the reduced argument t
+        self.g = g                               # guard bits of the reduction product
+        self.Lw = Ft + self.p + g + 2            # 2/pi window width
+        emax_int = (1 << fmt.exp_bits) - 2 - fmt.bias - self.fb   # largest E of x = M * 2**E
+        self.N2P = emax_int + self.p + Ft + g   # 2/pi is held as floor(2/pi * 2**N2P)
+        # floor(2/pi * 2**N2P): pi is known to 2**-1400, far below what N2P needs
+        self.C2P = (1 << (self.N2P + 1 + _PI_BITS)) // _PI
+        assert self.N2P + 64 < _PI_BITS
+        # lo = N2P - E - Ft - p - g >= 0 for every E <= emax_int
+        self.lo_min = self.N2P - emax_int - Ft - self.p - g
+        assert self.lo_min == 0
+        e_small = -T - self.fb                  # smallest E reaching the reduction (|x| >= 2**-T)
+        self.lo_max = self.N2P - e_small - Ft - self.p - g
+        assert self.C2P < (1 << self.N2P)
+        # CORDIC tables, F fraction bits, rounded to nearest
+        B = F + 80
+        pi_b = _pi_fixed(B)
+        self.ATAN_R = [_round_shift(_atan_pow2(k, B), B - F) for k in range(N)]
+        # quarter turns: atan(2**-k) * 2/pi * 2**F
+        self.ATAN_Q = [(2 * _atan_pow2(k, B) * (1 << F) + pi_b // 2) // pi_b for k in range(N)]
+        self.ATAN_L = [1 << (F - k) for k in range(N)]
+        # gain compensation K = prod 1/sqrt(1 + 2**-2k)
+        v = 1 << B
+        for k in range(N):
+            s = math.isqrt((1 << (2 * B)) + (1 << (2 * B - 2 * k)))
+            v = (v << B) // s
+        self.KF = _round_shift(v, B - F)
+        self.PIO2F = _round_shift(pi_b, B - F + 1)    # pi/2 * 2**F
+        self.PIF = _round_shift(pi_b, B - F)          # pi * 2**F
+        self.ONE = (fmt.bias) << self.fb             # 1.0
+        self.QNAN = fmt.default_nan
+        # correctly rounded constants for atan2 special cases (|value| bits, RNE)
+        self.K_PI = _const_bits(fmt, pi_b, B)
+        self.K_PIO2 = _const_bits(fmt, pi_b, B + 1)
+        self.K_PIO4 = _const_bits(fmt, pi_b, B + 2)
+        self.K_3PIO4 = _const_bits(fmt, 3 * pi_b, B + 2)
+
+
+def _const_bits(fmt, v, s):
+    """RNE of v * 2**-s (v > 0 integer, value in [0.5, 4)) to fmt bits."""
+    p = fmt.precision
+    msb = v.bit_length() - 1
+    e = msb - s
+    sh = msb - (p - 1)
+    m = v >> sh
+    rem = v - (m << sh)
+    half = 1 << (sh - 1)
+    if rem > half or (rem == half and m & 1):
+        m += 1
+    if m >> p:
+        m >>= 1
+        e += 1
+    return ((e + fmt.bias - 1) << fmt.frac_bits) + m
+
+
+PARAMS = {
+    "binary32": _Params(BINARY32, T=13, N=44, F=52, Ft=72, g=6),
+    "binary64": _Params(BINARY64, T=28, N=88, F=96, Ft=128, g=6),
+}
+
+
+def params(fmt):
+    name = fmt if isinstance(fmt, str) else fmt.name
+    try:
+        return PARAMS[name]
+    except KeyError:
+        raise ValueError(f"unknown format {fmt!r}; expected one of {sorted(FORMATS)}") from None
+
+
+# --------------------------------------------------------------------------------------------
+# Datapath pieces (shared by the scalar model and mirrored by the RTL)
+# --------------------------------------------------------------------------------------------
+
+def _wrap(v, w):
+    """Two's-complement wrap of v to w bits (signed)."""
+    v &= (1 << w) - 1
+    return v - (1 << w) if v >> (w - 1) else v
+
+
+def cordic_iterate(P, mode, x, y, z, k0=0, k1=None):
+    """Iterations k0..k1-1 of the shared datapath (signed ints, P.W bits each)."""
+    if k1 is None:
+        k1 = P.N
+    linear = mode >> 1
+    vec = mode & 1
+    table = (P.ATAN_Q, P.ATAN_R, P.ATAN_L, P.ATAN_L)[mode]
+    W = P.W
+    for k in range(k0, k1):
+        neg = (y >= 0) if vec else (z < 0)      # d = -1
+        xs = x >> k
+        ys = y >> k
+        a = table[k]
+        if neg:
+            x, y, z = x + (0 if linear else ys), y - xs, z + a
+        else:
+            x, y, z = x - (0 if linear else ys), y + xs, z - a
+        x, y, z = _wrap(x, W), _wrap(y, W), _wrap(z, W)
+    return x, y, z
+
+
+def _round_pack(P, sign, mag, e_sc, ftz):
+    """Round mag * 2**e_sc (mag >= 0, < 2**P.W) to nearest-even; return (bits, flags).
+    Always inexact (NX).  UF when tiny after rounding; fast mode flushes subnormals."""
+    p = P.p
+    fmt = P.fmt
+    sbit = sign << (fmt.width - 1)
+    if mag == 0:
+        return (sbit, NX | UF)
+    msb = mag.bit_length() - 1
+    e = msb + e_sc
+    if msb >= p:
+        sh = msb - p
+        m_ext = mag >> sh
+        sticky = (mag & ((1 << sh) - 1)) != 0
+    else:
+        m_ext = mag << (p - msb)
+        sticky = False
+    # m_ext: p+1 bits (mantissa and round bit)
+    tiny = e < P.emin and not (e == P.emin - 1 and (m_ext >> 1) == (1 << p) - 1 and (m_ext & 1))
+    if e < P.emin:
+        ds = min(P.emin - e, p + 2)
+        sticky = sticky or (m_ext & ((1 << ds) - 1)) != 0
+        m_ext >>= ds
+        be_zero = True
+    else:
+        be_zero = False
+    mant = m_ext >> 1
+    if (m_ext & 1) and (sticky or (mant & 1)):
+        mant += 1
+    if be_zero:
+        bits = mant
+    else:
+        bits = ((e + fmt.bias - 1) << fmt.frac_bits) + mant
+    flags = NX | (UF if tiny else 0)
+    if ftz and (bits >> fmt.frac_bits) == 0:
+        return (sbit, NX | UF)
+    return (sbit | bits, flags)
+
+
+def _unpack(fmt, a, ftz):
+    a = int(a) & fmt.mask
+    s = a >> (fmt.width - 1)
+    e = (a >> fmt.frac_bits) & ((1 << fmt.exp_bits) - 1)
+    f = a & ((1 << fmt.frac_bits) - 1)
+    if e == (1 << fmt.exp_bits) - 1:
+        if f:
+            return s, "nan", (f >> (fmt.frac_bits - 1)) == 0, 0, 0   # is_snan
+        return s, "inf", False, 0, 0
+    if e == 0:
+        if f == 0 or ftz:
+            return s, "zero", False, 0, 0
+        return s, "sub", False, e, f
+    return s, "norm", False, e, f
+
+
+def _check(fmt):
+    if isinstance(fmt, str):
+        if fmt not in FORMATS:
+            raise ValueError(f"unknown format {fmt!r}; expected one of {sorted(FORMATS)}")
+        return FORMATS[fmt]
+    return fmt
+
+
+# --------------------------------------------------------------------------------------------
+# sin / cos
+# --------------------------------------------------------------------------------------------
+
+def reduce(P, e, f):
+    """Payne-Hanek reduction of the positive normal |x| = (biased e, fraction f) with
+    |x| >= 2**-T: return (q, neg_t, tmag) with |x| 2/pi ~ q + (-1)**neg_t * tmag * 2**-Ft."""
+    M = f | (1 << P.fb)
+    E = e - P.bias - P.fb
+    lo = P.N2P - E - P.Ft - P.p - P.g
+    W = (P.C2P >> lo) & ((1 << P.Lw) - 1)
+    X = ((M * W) >> (P.p + P.g)) & ((1 << (P.Ft + 2)) - 1)
+    L = X & ((1 << P.Ft) - 1)
+    qi = X >> P.Ft
+    if L >> (P.Ft - 1):
+        return (qi + 1) & 3, 1, (1 << P.Ft) - L
+    return qi, 0, L
+
+
+def _sincos_core(fmt, a, ftz):
+    """Return (sin_bits, sin_flags, cos_bits, cos_flags)."""
+    fmt = _check(fmt)
+    P = params(fmt)
+    s, cls, snan, e, f = _unpack(fmt, a, ftz)
+    if cls == "nan":
+        fl = NV if snan else 0
+        return P.QNAN, fl, P.QNAN, fl
+    if cls == "inf":
+        return P.QNAN, NV, P.QNAN, NV
+    if cls == "zero":
+        return s << (fmt.width - 1), 0, P.ONE, 0
+    if e < P.bias - P.T:            # |x| < 2**-T (includes subnormals)
+        a = int(a) & fmt.mask
+        return a, NX | (UF if cls == "sub" else 0), P.ONE, NX
+    q, neg_t, tmag = reduce(P, e, f)
+    if tmag >= (1 << (P.Ft - P.T - 1)):
+        mode = MODE_SC
+        x0, y0, z0 = P.KF, 0, tmag >> (P.Ft - P.F)
+        sh = 0
+    else:
+        mode = MODE_SC_TINY
+        sh = P.Ft + 1 - tmag.bit_length()            # Ft+1 when tmag == 0
+        tnorm = (tmag << sh) & ((1 << (P.Ft + 1)) - 1)
+        x0, y0, z0 = P.PIO2F, 0, tnorm >> (P.Ft - P.F)
+    xn, yn, _ = cordic_iterate(P, mode, x0, y0, z0)
+    smag, s_esc = abs(yn), -P.F - sh
+    if mode == MODE_SC:
+        cmag = abs(xn)
+    else:
+        cmag = 1 << P.F
+    c_esc = -P.F
+    odd = q & 1
+    sin_sign = s ^ (neg_t, 0, 1 - neg_t, 1)[q]
+    cos_sign = (0, 1 - neg_t, 1, neg_t)[q]
+    sb, sf = _round_pack(P, sin_sign, cmag if odd else smag, c_esc if odd else s_esc, ftz)
+    cb, cf = _round_pack(P, cos_sign, smag if odd else cmag, s_esc if odd else c_esc, ftz)
+    return sb, sf, cb, cf
+
+
+def sin(fmt, a, ftz=False):
+    """sin of the bit pattern ``a``: return (bits, flags)."""
+    sb, sf, _, _ = _sincos_core(fmt, a, ftz)
+    return sb, sf
+
+
+def cos(fmt, a, ftz=False):
+    """cos of the bit pattern ``a``: return (bits, flags)."""
+    _, _, cb, cf = _sincos_core(fmt, a, ftz)
+    return cb, cf
+
+
+def sincos(fmt, a, ftz=False):
+    """(sin_bits, cos_bits, flags) with flags = sin flags | cos flags."""
+    sb, sf, cb, cf = _sincos_core(fmt, a, ftz)
+    return sb, cb, sf | cf
+
+
+# --------------------------------------------------------------------------------------------
+# atan2
+# --------------------------------------------------------------------------------------------
+
+def _normalise(P, e, f):
+    """(unbiased exponent, p-bit significand with its msb set) of a finite nonzero operand."""
+    if e == 0:
+        sh = P.p - f.bit_length()
+        return P.emin - sh, f << sh
+    return e - P.bias, f | (1 << P.fb)
+
+
+def atan2(fmt, y, x, ftz=False):
+    """atan2(y, x) of bit patterns: return (bits, flags)."""
+    fmt = _check(fmt)
+    P = params(fmt)
+    sy, cy, sny, ey, fy = _unpack(fmt, y, ftz)
+    sx, cx, snx, ex, fx = _unpack(fmt, x, ftz)
+    sbit = sy << (fmt.width - 1)
+    if cy == "nan" or cx == "nan":
+        return P.QNAN, NV if (sny or snx) else 0
+    if cy == "zero":
+        if sx:                            # x = -0 or x < 0 (finite or -inf)
+            return sbit | P.K_PI, NX
+        return sbit, 0
+    if cy == "inf":
+        if cx == "inf":
+            return sbit | (P.K_3PIO4 if sx else P.K_PIO4), NX
+        return sbit | P.K_PIO2, NX
+    if cx == "zero":
+        return sbit | P.K_PIO2, NX
+    if cx == "inf":
+        if sx:
+            return sbit | P.K_PI, NX
+        return sbit, 0
+    ey, my = _normalise(P, ey, fy)
+    ex, mx = _normalise(P, ex, fx)
+    d = ey - ex
+    sh_in = P.F - P.p + 1
+    if not sx and d <= -(P.T + 1):
+        mode = MODE_AT_TINY
+        x0, y0 = mx << sh_in, my << sh_in
+    else:
+        mode = MODE_AT
+        emax = max(ex, ey)
+        x0 = (mx << (sh_in - 1)) >> min(emax - ex, P.W)
+        y0 = (my << (sh_in - 1)) >> min(emax - ey, P.W)
+    _, _, zn = cordic_iterate(P, mode, x0, y0, 0)
+    if mode == MODE_AT_TINY:
+        mag, esc = abs(zn), -P.F + d
+    else:
+        v = P.PIF - zn if sx else zn
+        mag, esc = abs(v), -P.F
+    return _round_pack(P, sy, mag, esc, ftz)
+
+
+# --------------------------------------------------------------------------------------------
+# Vectorised forms (NumPy arrays of bit patterns in, arrays out; loops over the scalar model)
+# --------------------------------------------------------------------------------------------
+
+def _dtype(fmt):
+    return np.uint32 if _check(fmt).width == 32 else np.uint64
+
+
+def vsin(fmt, a, ftz=False):
+    """Arrays (bits, flags) of sin over the array of bit patterns ``a``."""
+    a = np.asarray(a)
+    out = [sin(fmt, int(v), ftz) for v in a.ravel().tolist()]
+    bits = np.array([o[0] for o in out], dtype=_dtype(fmt)).reshape(a.shape)
+    flags = np.array([o[1] for o in out], dtype=np.uint8).reshape(a.shape)
+    return bits, flags
+
+
+def vcos(fmt, a, ftz=False):
+    a = np.asarray(a)
+    out = [cos(fmt, int(v), ftz) for v in a.ravel().tolist()]
+    bits = np.array([o[0] for o in out], dtype=_dtype(fmt)).reshape(a.shape)
+    flags = np.array([o[1] for o in out], dtype=np.uint8).reshape(a.shape)
+    return bits, flags
+
+
+def vsincos(fmt, a, ftz=False):
+    """Arrays (sin_bits, cos_bits, flags)."""
+    a = np.asarray(a)
+    out = [sincos(fmt, int(v), ftz) for v in a.ravel().tolist()]
+    dt = _dtype(fmt)
+    sb = np.array([o[0] for o in out], dtype=dt).reshape(a.shape)
+    cb = np.array([o[1] for o in out], dtype=dt).reshape(a.shape)
+    flags = np.array([o[2] for o in out], dtype=np.uint8).reshape(a.shape)
+    return sb, cb, flags
+
+
+def vatan2(fmt, y, x, ftz=False):
+    """Arrays (bits, flags) of atan2(y, x) (broadcast)."""
+    y, x = np.broadcast_arrays(np.asarray(y), np.asarray(x))
+    out = [atan2(fmt, int(a), int(b), ftz) for a, b in zip(y.ravel().tolist(), x.ravel().tolist())]
+    bits = np.array([o[0] for o in out], dtype=_dtype(fmt)).reshape(y.shape)
+    flags = np.array([o[1] for o in out], dtype=np.uint8).reshape(y.shape)
+    return bits, flags

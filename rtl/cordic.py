@@ -1,0 +1,387 @@
+"""The RAP CORDIC unit: sin, cos, sincos and atan2, fully pipelined (one operation per cycle).
+
+``Cordic(fmt)`` is bit-exact with the golden model ``golden.cordic`` (the algorithm, error bounds
+and flags are described there and in ``docs/cordic.md``).  Pipeline (one register after each):
+
+====  =========================================================================================
+A     unpack and classify both operands, IEEE/C99 special results, 2/pi window offset
+B     2/pi window (a shifted constant), normalise atan2 operands (subnormals)
+C     significand x window (two partial products); atan2 exponent difference and tiny test
+D     sum of the partial products = |x| 2/pi mod 4; align atan2 operands
+E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
+F     normalise t; choose the datapath mode and x0, y0, z0
+C1..  N/2 CORDIC stages, two iterations each (constant shifts, per-mode angle table)
+P1    select magnitudes per quadrant/op, leading-zero count
+P2    normalise, sticky, tininess, subnormal shift
+P3    round to nearest even, pack, flush (fast mode), special-case override
+====  =========================================================================================
+
+followed by plain delay registers up to ``rtl.isa.latency("cordic", fmt.name)`` (i_valid in cycle
+t gives o_valid in cycle t+L-1).  Ports: ``i_op`` takes ``rtl.isa.XOp`` values SIN, COS, SINCOS,
+ATAN2 (any other value behaves as SIN); ``i_a`` is the angle, or y for ATAN2; ``i_b`` is x for
+ATAN2; ``o_result`` is sin / cos / atan2; ``o_result2`` is the cosine (meaningful for SINCOS;
+for SIN it is also cos(i_a), for ATAN2 undefined); ``o_flags`` as ``rtl.isa.Flag``.  The rounding
+mode is ignored (results are faithfully rounded).
+"""
+
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, signed
+from amaranth.lib import wiring
+from amaranth.lib.wiring import In, Out
+
+from golden import cordic as g
+from rtl import isa
+
+__all__ = ["Cordic", "IPC"]
+
+IPC = 2   # CORDIC iterations per pipeline stage
+
+
+def _bitlen(m, v, name="bl"):
+    """Bit length of the unsigned value v (0 for 0): a log-depth tree of muxes."""
+    n = len(v)
+    out = Signal(range(n + 1), name=name)
+    if n == 1:
+        m.d.comb += out.eq(v[0])
+        return out
+    half = 1 << ((n - 1).bit_length() - 1)       # largest power of two < n
+    lo, hi = v[:half], v[half:]
+    blo = _bitlen(m, lo, name + "l")
+    bhi = _bitlen(m, hi, name + "h")
+    m.d.comb += out.eq(Mux(hi != 0, bhi + half, blo))
+    return out
+
+
+class Cordic(wiring.Component):
+    def __init__(self, fmt=isa.BINARY32):
+        if isinstance(fmt, str):
+            fmt = isa.FORMATS[fmt]
+        self.fmt = fmt
+        self.P = g.params(fmt)
+        self.latency = isa.latency("cordic", fmt.name)
+        self.core_regs = 6 + self.P.N // IPC + 2
+        if self.P.N % IPC or self.latency - 1 < self.core_regs:
+            self._MustUse__silence = True      # never elaborated: no "unused elaboratable" warning
+        if self.P.N % IPC:
+            raise ValueError("CORDIC iteration count must be a multiple of IPC")
+        if self.latency - 1 < self.core_regs:
+            raise ValueError(f"cordic latency {self.latency} below the minimum {self.core_regs + 1} "
+                             f"for {fmt.name}")
+        w = fmt.width
+        super().__init__({
+            "i_valid": In(1),
+            "i_op": In(3),
+            "i_a": In(w),
+            "i_b": In(w),
+            "i_ftz": In(1),
+            "o_valid": Out(1),
+            "o_result": Out(w),
+            "o_result2": Out(w),
+            "o_flags": Out(5),
+        })
+
+    # ----------------------------------------------------------------------------------------
+    def elaborate(self, platform):
+        m = Module()
+        fmt, P = self.fmt, self.P
+        w, eb, fb, p = fmt.width, fmt.exp_bits, fmt.frac_bits, fmt.precision
+        W, F, Ft = P.W, P.F, P.Ft
+        NX, UF, NV = g.NX, g.UF, g.NV
+        nreg = [0]
+
+        def stage(d):
+            """Register every entry of the dict d (one pipeline register)."""
+            nreg[0] += 1
+            out = {}
+            for k, v in d.items():
+                s = Signal(v.shape(), name=f"p{nreg[0]}_{k}")
+                m.d.sync += s.eq(v)
+                out[k] = s
+            return out
+
+        ESC = signed(16)
+
+        # ---------------- A: unpack, classify, specials ----------------
+        a, b = self.i_a, self.i_b
+        op = self.i_op
+        ftz = self.i_ftz
+        emask = (1 << eb) - 1
+
+        def unpack(v):
+            s = v[w - 1]
+            e = v[fb:fb + eb]
+            f = v[:fb]
+            is_max = e == emask
+            nan = is_max & (f != 0)
+            snan = nan & ~f[fb - 1]
+            inf = is_max & (f == 0)
+            sub = (e == 0) & (f != 0) & ~ftz
+            zero = (e == 0) & ~sub
+            return s, e, f, nan, snan, inf, zero, sub
+
+        sa, ea, fa, a_nan, a_snan, a_inf, a_zero, a_sub = unpack(a)
+        sb_, eb_, fb_, b_nan, b_snan, b_inf, b_zero, b_sub = unpack(b)
+        is_at = op == isa.XOp.ATAN2
+        is_cos = op == isa.XOp.COS
+        is_sc2 = op == isa.XOp.SINCOS
+        qnan = fmt.default_nan
+        one = P.ONE
+
+        # sin/cos specials: (sin bits, sin flags, cos bits, cos flags)
+        tiny_x = ea < (P.bias - P.T)
+        sc_sp = Signal(name="sc_special")
+        s_bits, s_fl, c_bits, c_fl = (Signal(w, name="sp_sin"), Signal(5, name="sp_sinf"),
+                                      Signal(w, name="sp_cos"), Signal(5, name="sp_cosf"))
+        with m.If(a_nan):
+            m.d.comb += [sc_sp.eq(1), s_bits.eq(qnan), c_bits.eq(qnan),
+                         s_fl.eq(Mux(a_snan, NV, 0)), c_fl.eq(Mux(a_snan, NV, 0))]
+        with m.Elif(a_inf):
+            m.d.comb += [sc_sp.eq(1), s_bits.eq(qnan), c_bits.eq(qnan), s_fl.eq(NV), c_fl.eq(NV)]
+        with m.Elif(a_zero):
+            m.d.comb += [sc_sp.eq(1), s_bits.eq(Cat(Const(0, w - 1), sa)), c_bits.eq(one)]
+        with m.Elif(tiny_x):
+            m.d.comb += [sc_sp.eq(1), s_bits.eq(a), c_bits.eq(one),
+                         s_fl.eq(Mux(a_sub, NX | UF, NX)), c_fl.eq(NX)]
+
+        # atan2 specials
+        at_sp = Signal(name="at_special")
+        at_bits, at_fl = Signal(w, name="sp_at"), Signal(5, name="sp_atf")
+        sy, sx = sa, sb_
+        ysign = Cat(Const(0, w - 1), sy)
+        with m.If(a_nan | b_nan):
+            m.d.comb += [at_sp.eq(1), at_bits.eq(qnan), at_fl.eq(Mux(a_snan | b_snan, NV, 0))]
+        with m.Elif(a_zero):
+            m.d.comb += [at_sp.eq(1), at_bits.eq(Mux(sx, ysign | P.K_PI, ysign)), at_fl.eq(Mux(sx, NX, 0))]
+        with m.Elif(a_inf):
+            m.d.comb += [at_sp.eq(1), at_fl.eq(NX),
+                         at_bits.eq(ysign | Mux(b_inf, Mux(sx, P.K_3PIO4, P.K_PIO4), P.K_PIO2))]
+        with m.Elif(b_zero):
+            m.d.comb += [at_sp.eq(1), at_bits.eq(ysign | P.K_PIO2), at_fl.eq(NX)]
+        with m.Elif(b_inf):
+            m.d.comb += [at_sp.eq(1), at_bits.eq(Mux(sx, ysign | P.K_PI, ysign)), at_fl.eq(Mux(sx, NX, 0))]
+
+        special = Mux(is_at, at_sp, sc_sp)
+        sp_r1 = Mux(is_at, at_bits, Mux(is_cos, c_bits, s_bits))
+        sp_f1 = Mux(is_at, at_fl, Mux(is_cos, c_fl, Mux(is_sc2, s_fl | c_fl, s_fl)))
+
+        # Payne-Hanek window offset lo = N2P - E - Ft - p - g, E = ea - bias - fb
+        LOC = P.N2P + P.bias + fb - Ft - p - P.g
+        lo_w = (LOC + 1).bit_length()
+        lo = Signal(lo_w, name="lo")
+        m.d.comb += lo.eq(LOC - ea)
+
+        s = stage(dict(valid=self.i_valid, is_at=is_at, is_cos=is_cos, is_sc2=is_sc2, ftz=ftz,
+                       special=special, sp_r1=sp_r1, sp_r2=c_bits, sp_f1=sp_f1,
+                       sa=sa, sx=sx, lo=lo, M=Cat(fa, Const(1, 1)),
+                       ea=ea, fa=fa, a_sub=a_sub, eb=eb_, fb=fb_, b_sub=b_sub))
+
+        # ---------------- B: window, normalise atan2 operands ----------------
+        C2P = Const(P.C2P, P.N2P + P.Lw + 1)
+        win = Signal(P.Lw, name="win")
+        m.d.comb += win.eq((C2P >> s["lo"])[:P.Lw])
+
+        def normalise(e, f, sub):
+            bl = _bitlen(m, f)
+            sh = Signal(range(p + 1), name="nsh")
+            m.d.comb += sh.eq(p - bl)
+            mant = Signal(p, name="nm")
+            eu = Signal(ESC, name="neu")
+            with m.If(sub):
+                m.d.comb += [mant.eq(f << sh), eu.eq(P.emin - sh)]
+            with m.Else():
+                m.d.comb += [mant.eq(Cat(f, Const(1, 1))), eu.eq(e - P.bias)]
+            return eu, mant
+
+        ey, my = normalise(s["ea"], s["fa"], s["a_sub"])
+        ex, mx = normalise(s["eb"], s["fb"], s["b_sub"])
+        keep = {k: s[k] for k in ("valid", "is_at", "is_cos", "is_sc2", "ftz", "special", "sp_r1", "sp_r2",
+                                  "sp_f1", "sa", "sx")}
+        s = stage(dict(keep, M=s["M"], win=win, ey=ey, my=my, ex=ex, mx=mx))
+
+        # ---------------- C: partial products; atan2 exponents ----------------
+        h = P.Lw // 2
+        p_lo = s["M"] * s["win"][:h]
+        p_hi = s["M"] * s["win"][h:]
+        d = Signal(ESC, name="d")
+        m.d.comb += d.eq(s["ey"] - s["ex"])
+        tiny_at = ~s["sx"] & (d <= -(P.T + 1))
+        emax = Mux(s["ey"] > s["ex"], s["ey"], s["ex"])
+
+        def clamp_sh(diff):
+            r = Signal(range(W + 1), name="ash")
+            m.d.comb += r.eq(Mux(diff > W, W, diff))
+            return r
+
+        shx = clamp_sh(emax - s["ex"])
+        shy = clamp_sh(emax - s["ey"])
+        keep = {k: s[k] for k in keep}
+        s = stage(dict(keep, p_lo=p_lo, p_hi=p_hi, d=d, tiny_at=tiny_at, shx=shx, shy=shy,
+                       mx=s["mx"], my=s["my"]))
+
+        # ---------------- D: reduction sum; align atan2 operands ----------------
+        X = Signal(Ft + 2, name="X")
+        m.d.comb += X.eq(((s["p_hi"] << h) + s["p_lo"]) >> (p + P.g))
+        sh_in = F - p + 1
+        ax0 = Signal(W, name="ax0")
+        ay0 = Signal(W, name="ay0")
+        with m.If(s["tiny_at"]):
+            m.d.comb += [ax0.eq(s["mx"] << sh_in), ay0.eq(s["my"] << sh_in)]
+        with m.Else():
+            m.d.comb += [ax0.eq((s["mx"] << (sh_in - 1)) >> s["shx"]),
+                         ay0.eq((s["my"] << (sh_in - 1)) >> s["shy"])]
+        keep = {k: s[k] for k in keep}
+        s = stage(dict(keep, X=X, d=s["d"], tiny_at=s["tiny_at"], ax0=ax0, ay0=ay0))
+
+        # ---------------- E: quadrant, t, tiny-r test, lzc ----------------
+        L = s["X"][:Ft]
+        qi = s["X"][Ft:Ft + 2]
+        neg_t = L[Ft - 1]
+        tmag = Signal(Ft, name="tmag")
+        q = Signal(2, name="q")
+        m.d.comb += [tmag.eq(Mux(neg_t, (1 << Ft) - L, L)), q.eq(Mux(neg_t, qi + 1, qi))]
+        tiny_r = tmag < (1 << (Ft - P.T - 1))
+        tsh = Signal(range(Ft + 2), name="tsh")
+        m.d.comb += tsh.eq(Ft + 1 - _bitlen(m, tmag))
+        keep = {k: s[k] for k in keep}
+        s = stage(dict(keep, q=q, neg_t=neg_t, tmag=tmag, tiny_r=tiny_r, tsh=tsh, d=s["d"],
+                       tiny_at=s["tiny_at"], ax0=s["ax0"], ay0=s["ay0"]))
+
+        # ---------------- F: datapath mode and initial vector ----------------
+        tnorm = Signal(Ft + 1, name="tnorm")
+        m.d.comb += tnorm.eq(s["tmag"] << s["tsh"])
+        mode = Signal(2, name="mode")
+        x0 = Signal(signed(W), name="x0")
+        y0 = Signal(signed(W), name="y0")
+        z0 = Signal(signed(W), name="z0")
+        with m.If(s["is_at"]):
+            m.d.comb += [mode.eq(Mux(s["tiny_at"], g.MODE_AT_TINY, g.MODE_AT)),
+                         x0.eq(s["ax0"]), y0.eq(s["ay0"]), z0.eq(0)]
+        with m.Elif(s["tiny_r"]):
+            m.d.comb += [mode.eq(g.MODE_SC_TINY), x0.eq(P.PIO2F), y0.eq(0), z0.eq(tnorm >> (Ft - F))]
+        with m.Else():
+            m.d.comb += [mode.eq(g.MODE_SC), x0.eq(P.KF), y0.eq(0), z0.eq(s["tmag"] >> (Ft - F))]
+        keep = {k: s[k] for k in keep}
+        meta = dict(keep, q=s["q"], neg_t=s["neg_t"], tsh=Mux(s["tiny_r"], s["tsh"], 0), d=s["d"], mode=mode)
+        s = stage(dict(meta, x=x0, y=y0, z=z0))
+
+        # ---------------- CORDIC stages ----------------
+        for k0 in range(0, P.N, IPC):
+            x, y, z = s["x"], s["y"], s["z"]
+            md = s["mode"]
+            vec = md[0]
+            circ = ~md[1]
+            for k in range(k0, k0 + IPC):
+                neg = Mux(vec, ~y[W - 1], z[W - 1])
+                xs = x >> k
+                ys = Mux(circ, y >> k, 0)
+                ang = Mux(md[1], P.ATAN_L[k], Mux(md[0], P.ATAN_R[k], P.ATAN_Q[k]))
+                ang = Const(0, signed(W)) + ang
+                nx = Mux(neg, x + ys, x - ys)[:W].as_signed()
+                ny = Mux(neg, y - xs, y + xs)[:W].as_signed()
+                nz = Mux(neg, z + ang, z - ang)[:W].as_signed()
+                x, y, z = nx, ny, nz
+            meta = {k: s[k] for k in meta}
+            s = stage(dict(meta, x=x, y=y, z=z))
+
+        # ---------------- P1: magnitudes, exponents, signs ----------------
+        def absw(v):
+            r = Signal(W, name="absv")
+            m.d.comb += r.eq(Mux(v[W - 1], -v, v))
+            return r
+
+        xn, yn, zn = s["x"], s["y"], s["z"]
+        md = s["mode"]
+        sc_tiny = md == g.MODE_SC_TINY
+        smag = absw(yn)
+        cmag = Signal(W, name="cmag")
+        m.d.comb += cmag.eq(Mux(sc_tiny, 1 << F, absw(xn)))
+        s_esc = Signal(ESC, name="s_esc")
+        m.d.comb += s_esc.eq(-F - s["tsh"])
+        c_esc = -F
+        q = s["q"]
+        odd = q[0]
+        nt = s["neg_t"]
+        sin_sign = s["sa"] ^ Mux(q == 0, nt, Mux(q == 1, 0, Mux(q == 2, ~nt, 1)))
+        cos_sign = Mux(q == 0, 0, Mux(q == 1, ~nt, Mux(q == 2, 1, nt)))
+        sin_mag = Mux(odd, cmag, smag)
+        sin_e = Mux(odd, c_esc, s_esc)
+        cos_mag = Mux(odd, smag, cmag)
+        cos_e = Mux(odd, s_esc, c_esc)
+        # atan2
+        at_tiny = md == g.MODE_AT_TINY
+        atv = Signal(signed(W + 1), name="atv")
+        m.d.comb += atv.eq(Mux(~at_tiny & s["sx"], P.PIF - zn, zn))
+        at_mag = Signal(W, name="at_mag")
+        m.d.comb += at_mag.eq(Mux(atv[W], -atv, atv))
+        at_e = Signal(ESC, name="at_e")
+        m.d.comb += at_e.eq(Mux(at_tiny, -F + s["d"], -F))
+
+        r1_mag = Mux(s["is_at"], at_mag, Mux(s["is_cos"], cos_mag, sin_mag))
+        r1_e = Mux(s["is_at"], at_e, Mux(s["is_cos"], cos_e, sin_e))
+        r1_s = Mux(s["is_at"], s["sa"], Mux(s["is_cos"], cos_sign, sin_sign))
+        keep = {k: s[k] for k in keep}
+        post = {}
+        for tag, mag, esc, sg in (("r1", r1_mag, r1_e, r1_s), ("r2", cos_mag, cos_e, cos_sign)):
+            bl = _bitlen(m, mag)
+            lz = Signal(range(W + 1), name=f"{tag}_lz")
+            m.d.comb += lz.eq(W - bl)
+            e = Signal(ESC, name=f"{tag}_e")
+            m.d.comb += e.eq(esc + bl - 1)
+            post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_e": e, f"{tag}_s": sg,
+                         f"{tag}_z": mag == 0})
+        s = stage(dict(keep, **post))
+
+        # ---------------- P2: normalise, sticky, tininess, subnormal shift ----------------
+        keep = {k: s[k] for k in keep}
+        post = {}
+        for tag in ("r1", "r2"):
+            norm = Signal(W, name=f"{tag}_norm")
+            m.d.comb += norm.eq(s[f"{tag}_mag"] << s[f"{tag}_lz"])
+            m_ext = norm[W - 1 - p:W]
+            sticky = norm[:W - 1 - p] != 0
+            e = s[f"{tag}_e"]
+            tiny = (e < P.emin) & ~((e == P.emin - 1) & (m_ext[1:] == (1 << p) - 1) & m_ext[0])
+            sub = e < P.emin
+            dsv = Signal(range(p + 3), name=f"{tag}_ds")
+            diff = P.emin - e
+            m.d.comb += dsv.eq(Mux(sub, Mux(diff > p + 2, p + 2, diff), 0))
+            m2 = Signal(p + 1, name=f"{tag}_m2")
+            m.d.comb += m2.eq(m_ext >> dsv)
+            lost = Signal(p + 1, name=f"{tag}_lost")
+            m.d.comb += lost.eq(m_ext & ((Const(1, p + 4) << dsv) - 1))
+            post.update({f"{tag}_m": m2, f"{tag}_st": sticky | (lost != 0), f"{tag}_sub": sub,
+                         f"{tag}_tiny": tiny, f"{tag}_e": e, f"{tag}_s": s[f"{tag}_s"],
+                         f"{tag}_z": s[f"{tag}_z"]})
+        s = stage(dict(keep, **post))
+
+        # ---------------- P3: round, pack, flush, specials ----------------
+        res = {}
+        for tag in ("r1", "r2"):
+            m2 = s[f"{tag}_m"]
+            mant = m2[1:]
+            up = m2[0] & (s[f"{tag}_st"] | mant[0])
+            mr = Signal(p + 1, name=f"{tag}_mr")
+            m.d.comb += mr.eq(mant + up)
+            bits = Signal(w, name=f"{tag}_bits")
+            with m.If(s[f"{tag}_sub"]):
+                m.d.comb += bits.eq(mr)
+            with m.Else():
+                m.d.comb += bits.eq(((s[f"{tag}_e"] + (fmt.bias - 1)) << fb) + mr)
+            sbit = Cat(Const(0, w - 1), s[f"{tag}_s"])
+            out = Signal(w, name=f"{tag}_out")
+            fl = Signal(5, name=f"{tag}_fl")
+            flush = s[f"{tag}_z"] | (s["ftz"] & (bits[fb:w - 1] == 0))
+            with m.If(flush):
+                m.d.comb += [out.eq(sbit), fl.eq(NX | UF)]
+            with m.Else():
+                m.d.comb += [out.eq(sbit | bits[:w - 1]), fl.eq(Mux(s[f"{tag}_tiny"], NX | UF, NX))]
+            res[tag] = (out, fl)
+        o1 = Mux(s["special"], s["sp_r1"], res["r1"][0])
+        o2 = Mux(s["special"], s["sp_r2"], res["r2"][0])
+        of = Mux(s["special"], s["sp_f1"], Mux(s["is_sc2"], res["r1"][1] | res["r2"][1], res["r1"][1]))
+        s = dict(valid=s["valid"], r1=o1, r2=o2, fl=of)
+        assert nreg[0] == self.core_regs, (nreg[0], self.core_regs)
+        for _ in range(self.latency - 1 - self.core_regs):
+            s = stage(s)
+        m.d.comb += [self.o_valid.eq(s["valid"]), self.o_result.eq(s["r1"]), self.o_result2.eq(s["r2"]),
+                     self.o_flags.eq(s["fl"])]
+        return m

@@ -1,0 +1,241 @@
+"""RTL CORDIC unit (rtl/cordic.py) against the golden model (golden/cordic.py), bit for bit.
+
+Cost (2 shared cores): the Amaranth-simulator tests take ~20 s.  ``slow``: the Verilator lint
+~10 s (binary32) / ~40 s (binary64), mostly the Verilog conversion (shared with the equivalence
+run of the same process).  The Verilator equivalence runs
+(``slow``) build each format once (~1 min / ~2.5 min, cached in ~/.cache/rap by content) and then
+stream 100,000 inputs per function and format: ~40 s per format with the build cached, most of
+it golden-model time.
+"""
+
+import functools
+import math
+import random
+import struct
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from golden import cordic as g
+from rtl import isa
+from rtl.cordic import Cordic
+
+XOp = isa.XOp
+FMTS = [isa.BINARY32, isa.BINARY64]
+OPS = [XOp.SIN, XOp.COS, XOp.SINCOS, XOp.ATAN2]
+
+
+def _fbits(fmt, v):
+    if fmt.width == 32:
+        return struct.unpack("<I", struct.pack("<f", v))[0]
+    return struct.unpack("<Q", struct.pack("<d", v))[0]
+
+
+def _specials(fmt):
+    inf = ((1 << fmt.exp_bits) - 1) << fmt.frac_bits
+    one = fmt.bias << fmt.frac_bits
+    vals = [0, 1, (1 << fmt.frac_bits) - 1, 1 << fmt.frac_bits, inf - 1, inf, inf | 1, fmt.default_nan,
+            one, one - 1, (fmt.bias - 20) << fmt.frac_bits]
+    return vals + [v | fmt.sign_bit for v in vals]
+
+
+def operand(fmt, rng, kind=None):
+    """A random operand: uniform in +-64 pi, log-uniform, raw bits, special or near k pi/2."""
+    r = rng.random() if kind is None else kind
+    if r < 0.35:
+        return _fbits(fmt, rng.uniform(-64 * math.pi, 64 * math.pi))
+    if r < 0.55:
+        return _fbits(fmt, rng.choice((-1, 1)) * 2.0 ** rng.uniform(-40, 30))
+    if r < 0.85:
+        return rng.getrandbits(fmt.width)
+    if r < 0.93:
+        return rng.choice(_specials(fmt))
+    return (_fbits(fmt, rng.randint(1, 128) * math.pi / 2) + rng.randint(-2, 2)) | \
+        (fmt.sign_bit if rng.random() < 0.5 else 0)
+
+
+def atan_operands(fmt, rng):
+    r = rng.random()
+    if r < 0.5:          # log-uniform over the whole range, every sign
+        emin, emax = 1 - fmt.bias - fmt.frac_bits, fmt.bias
+        y = _fbits(fmt, rng.choice((-1, 1)) * (1 + rng.random()) * 2.0 ** rng.randint(emin, emax)) \
+            if fmt.width == 64 else rng.getrandbits(31) | (rng.getrandbits(1) << 31)
+        x = _fbits(fmt, rng.choice((-1, 1)) * (1 + rng.random()) * 2.0 ** rng.randint(emin, emax)) \
+            if fmt.width == 64 else rng.getrandbits(31) | (rng.getrandbits(1) << 31)
+        return y, x
+    if r < 0.75:         # comparable magnitudes
+        y = operand(fmt, rng, 0.4)
+        x = (y + (rng.randint(-40, 40) << fmt.frac_bits) + rng.getrandbits(8)) & fmt.mask
+        return y, x ^ (fmt.sign_bit if rng.random() < 0.5 else 0)
+    return operand(fmt, rng), operand(fmt, rng)
+
+
+def case_list(fmt, n, seed, ops=OPS):
+    rng = random.Random(seed)
+    out = []
+    for i in range(n):
+        op = ops[i % len(ops)]
+        if op == XOp.ATAN2:
+            a, b = atan_operands(fmt, rng)
+        else:
+            a, b = operand(fmt, rng), rng.getrandbits(fmt.width)
+        out.append((op, a, b, int(rng.random() < 0.2)))
+    return out
+
+
+def expected(fmt, case):
+    op, a, b, ftz = case
+    if op == XOp.SIN:                   # o_result2 carries cos(i_a) for SIN and COS too
+        r, f = g.sin(fmt, a, ftz)
+        return r, g.cos(fmt, a, ftz)[0], f
+    if op == XOp.COS:
+        r, f = g.cos(fmt, a, ftz)
+        return r, r, f
+    if op == XOp.SINCOS:
+        return g.sincos(fmt, a, ftz)
+    r, f = g.atan2(fmt, a, b, ftz)
+    return r, None, f
+
+
+def _simulate(fmt, schedule):
+    """schedule: list of case-or-None per cycle.  Returns [(cycle, r1, r2, flags)] of o_valid cycles."""
+    dut = Cordic(fmt)
+    outs = []
+
+    async def tb(ctx):
+        for t in range(len(schedule) + dut.latency + 2):
+            c = schedule[t] if t < len(schedule) else None
+            if c is None:
+                ctx.set(dut.i_valid, 0)
+                ctx.set(dut.i_a, 0)
+            else:
+                op, a, b, ftz = c
+                ctx.set(dut.i_valid, 1)
+                ctx.set(dut.i_op, op)
+                ctx.set(dut.i_a, a)
+                ctx.set(dut.i_b, b)
+                ctx.set(dut.i_ftz, ftz)
+            if ctx.get(dut.o_valid):
+                outs.append((t, ctx.get(dut.o_result), ctx.get(dut.o_result2), ctx.get(dut.o_flags)))
+            await ctx.tick()
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(tb)
+    sim.run()
+    return dut.latency, outs
+
+
+@pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
+def test_latency_matches_isa(fmt):
+    dut = Cordic(fmt)
+    dut._MustUse__silence = True      # inspected, not elaborated
+    assert dut.latency == isa.latency("cordic", fmt.name)
+    assert isa.issue_interval("cordic", fmt.name) == 1
+    assert dut.latency - 1 >= dut.core_regs
+
+
+@pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
+def test_amaranth_sim_back_to_back(fmt):
+    """A new operation every cycle, then bubbles: exact latency and golden bits/flags."""
+    cases = case_list(fmt, 160, seed=7)
+    schedule = list(cases[:120])
+    for i, c in enumerate(cases[120:]):   # then every other cycle
+        schedule += [c, None] if i % 2 else [c]
+    lat, outs = _simulate(fmt, schedule)
+    issued = [(t, c) for t, c in enumerate(schedule) if c is not None]
+    assert len(outs) == len(issued)
+    for (t_out, r1, r2, fl), (t_in, c) in zip(outs, issued):
+        assert t_out == t_in + lat - 1
+        e1, e2, ef = expected(fmt, c)
+        assert (r1, fl) == (e1, ef), (c, hex(r1), hex(e1), fl, ef)
+        if e2 is not None:
+            assert r2 == e2, (c, hex(r2), hex(e2))
+
+
+def test_amaranth_sim_specials_binary32():
+    fmt = isa.BINARY32
+    sp = _specials(fmt)
+    cases = [(op, a, b, ftz) for ftz in (0, 1) for op in OPS for a in sp for b in (sp if op == XOp.ATAN2 else sp[:1])]
+    lat, outs = _simulate(fmt, cases)
+    assert len(outs) == len(cases)
+    for (_t, r1, r2, fl), c in zip(outs, cases):
+        e1, e2, ef = expected(fmt, c)
+        assert (r1, fl) == (e1, ef), c
+        if e2 is not None:
+            assert r2 == e2, c
+
+
+# --------------------------------------------------------------------------------------------
+# Verilator
+# --------------------------------------------------------------------------------------------
+
+def _verilator():
+    try:
+        from rtl.sim import verilator as V
+        V.verilator_bin()
+    except Exception as e:       # pragma: no cover - environment without Verilator
+        pytest.skip(f"Verilator unavailable: {e}")
+    return V
+
+
+# The PyPI Verilator's verilated.mk leaves CFG_CXXFLAGS_PCH_I empty, which breaks builds of
+# designs large enough to use precompiled headers; pass the flag explicitly.
+VFLAGS = ("-MAKEFLAGS", "CFG_CXXFLAGS_PCH_I=-include")
+
+
+@functools.cache
+def cordic_verilog(fmt):
+    """Verilog of the unit (converted once per process: ~10 s for binary32, ~40 s for binary64)."""
+    from rtl.sim import verilator as V
+    return V.to_verilog(Cordic(fmt), name="cordic")
+
+
+def build_cordic_exe(fmt):
+    V = _verilator()
+    text = cordic_verilog(fmt)
+    w = fmt.width
+    harness = V.stream_harness("cordic", [("i_op", 3), ("i_a", w), ("i_b", w), ("i_ftz", 1)],
+                               [("o_result", w), ("o_result2", w), ("o_flags", 5)])
+    return V, V.build_executable(f"cordic_{fmt.name}", {"cordic.v": text}, "cordic", harness,
+                                 verilator_flags=VFLAGS)
+
+
+def test_latency_below_datapath_minimum_rejected(monkeypatch):
+    monkeypatch.setattr(isa, "latency", lambda unit, fmt="binary32": 20)
+    with pytest.raises(ValueError, match="below the minimum"):
+        Cordic(isa.BINARY32)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
+def test_verilator_lint(fmt):
+    V = _verilator()
+    V.lint(cordic_verilog(fmt), "cordic")
+
+
+def run_verilator_cases(fmt, cases):
+    V, exe = build_cordic_exe(fmt)
+    rows = np.array([[int(op), a, b, ftz] for op, a, b, ftz in cases], dtype=np.uint64)
+    out, err = V.run_stream(exe, rows, 3)
+    return out, err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
+def test_verilator_equals_golden(fmt):
+    n_per = 100_000
+    cases = case_list(fmt, 4 * n_per, seed=2024 + fmt.width)
+    out, err = run_verilator_cases(fmt, cases)
+    lat = isa.latency("cordic", fmt.name)
+    assert f"first_out={lat - 1}" in err, err
+    bad = []
+    counts = dict.fromkeys(OPS, 0)
+    for (r1, r2, fl), c in zip(out.tolist(), cases):
+        e1, e2, ef = expected(fmt, c)
+        counts[c[0]] += 1
+        if r1 != e1 or fl != ef or (e2 is not None and r2 != e2):
+            bad.append((c, hex(r1), hex(e1), hex(r2), e2, fl, ef))
+    assert all(v >= n_per for v in counts.values())
+    assert not bad, f"{len(bad)} mismatches, first: {bad[:5]}"
