@@ -231,10 +231,11 @@ class ISS:
                 else:
                     entries = [(order, d, res[0], res[1])]
                 if kind == "d":
-                    if div_pending is not None and t < div_free:     # abandon the operation in flight
+                    # issuing while busy abandons the operation in flight, unless its result is
+                    # being written in this very cycle (its last, t_old + L - 1)
+                    if div_pending is not None and t < div_free and t < div_pending[0] - 1:
                         old_land, old_entry = div_pending
-                        if old_land > applied:
-                            pending[old_land].remove(old_entry)
+                        pending[old_land].remove(old_entry)
                     div_pending = (land, entries[0])
                     div_free = t + self.div_interval
                 lst.extend(entries)

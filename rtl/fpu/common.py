@@ -1,0 +1,276 @@
+"""Shared pieces of the IEEE-754 units: format checks, unpack/classify, leading-zero count,
+shifters with sticky collection, and the rounding/packing stage parameterised by format.
+
+Everything here builds combinational logic into a caller's ``Module``; the units decide where
+the pipeline registers go (:func:`reg`).
+
+Conventions used by all units:
+
+* a *significand* ``sig`` of W bits is normalised when its top bit (bit W-1) is set; its value
+  is ``sig / 2**(W-1) * 2**exp`` where ``exp`` is the unbiased exponent (a signed signal);
+* ``sticky`` collects every bit of the exact result that lies below ``sig``.
+
+:func:`round_pack` turns (sign, exp, sig, sticky) into the encoded result and the IEEE flags:
+all four rounding modes, overflow to infinity or the largest finite number, gradual underflow
+with tininess detected *after* rounding, and the fast (flush-to-zero) mode.
+"""
+
+from amaranth.hdl import Cat, Const, Mux, Signal, signed
+
+from .. import isa
+
+__all__ = ["check_format", "reg", "Unpacked", "unpack", "lzc", "shift_right_sticky", "normalise",
+           "round_increment", "round_pack", "exp_shape", "FLAG_NX", "FLAG_UF", "FLAG_OF", "FLAG_DZ",
+           "FLAG_NV", "RNE", "RTZ", "RDN", "RUP", "unit_ports", "op_width", "reject"]
+
+FLAG_NX = int(isa.Flag.NX)
+FLAG_UF = int(isa.Flag.UF)
+FLAG_OF = int(isa.Flag.OF)
+FLAG_DZ = int(isa.Flag.DZ)
+FLAG_NV = int(isa.Flag.NV)
+RNE = int(isa.RoundingMode.RNE)
+RTZ = int(isa.RoundingMode.RTZ)
+RDN = int(isa.RoundingMode.RDN)
+RUP = int(isa.RoundingMode.RUP)
+
+
+def check_format(unit_name, fmt, unit=None):
+    """Return the :class:`rtl.isa.Format` for ``fmt`` (a Format or a format name) or raise
+    ``TypeError("<Unit>: fmt must be rtl.isa.BINARY32 or rtl.isa.BINARY64 (or 'binary32'/'binary64'),
+    not ...")``.  ``unit`` (the component being constructed) is marked used when raising, so that
+    the failed construction does not also warn about an unused elaboratable."""
+    if isinstance(fmt, isa.Format) and fmt in isa.FORMATS.values():
+        return isa.FORMATS[fmt.name]
+    if isinstance(fmt, str) and fmt in isa.FORMATS:
+        return isa.FORMATS[fmt]
+    if unit is not None:
+        unit._MustUse__silence = True
+    raise TypeError(f"{unit_name}: fmt must be rtl.isa.BINARY32 or rtl.isa.BINARY64 "
+                    f"(or 'binary32'/'binary64'), not {fmt!r}")
+
+
+def reject(unit, exc):
+    """Mark a component whose constructor fails as used (no extra "created but never used"
+    warning) and return ``exc`` for raising."""
+    unit._MustUse__silence = True
+    return exc
+
+
+def exp_shape(fmt):
+    """Signed shape wide enough for every intermediate unbiased exponent of the units
+    (products and quotients of subnormals included)."""
+    return signed(fmt.exp_bits + 4)
+
+
+def reg(m, value, name, domain="sync"):
+    """A pipeline register: a new signal of ``value``'s shape, loaded every cycle."""
+    if isinstance(value, int):
+        raise TypeError("reg() needs an Amaranth value")
+    r = Signal(value.shape(), name=name)
+    m.d[domain] += r.eq(value)
+    return r
+
+
+class Unpacked:
+    """Fields and class of one operand (plain attributes holding Amaranth signals)."""
+
+    def __init__(self, fmt, name):
+        p = fmt.precision
+        self.fmt = fmt
+        self.sign = Signal(name=f"{name}_sign")
+        self.efield = Signal(fmt.exp_bits, name=f"{name}_efield")
+        self.frac = Signal(fmt.frac_bits, name=f"{name}_frac")
+        self.zero = Signal(name=f"{name}_zero")       # +-0, or a subnormal flushed by ftz
+        self.sub = Signal(name=f"{name}_sub")         # subnormal (and not flushed)
+        self.inf = Signal(name=f"{name}_inf")
+        self.nan = Signal(name=f"{name}_nan")
+        self.snan = Signal(name=f"{name}_snan")
+        self.sig = Signal(p, name=f"{name}_sig")      # significand with hidden bit; 0 when zero
+        self.exp = Signal(exp_shape(fmt), name=f"{name}_exp")  # unbiased; emin for subnormals
+
+    def signals(self):
+        return (self.sign, self.efield, self.frac, self.zero, self.sub, self.inf, self.nan, self.snan,
+                self.sig, self.exp)
+
+    def registered(self, m, name):
+        """A copy of this operand delayed by one pipeline register."""
+        out = Unpacked(self.fmt, name)
+        for a, b in zip(out.signals(), self.signals()):
+            m.d.sync += a.eq(b)
+        return out
+
+
+def unpack(m, fmt, x, ftz, name):
+    """Classify the ``fmt.width``-bit value ``x``.  With ``ftz`` high a subnormal is treated as a
+    zero of the same sign (no flag)."""
+    u = Unpacked(fmt, name)
+    fb, eb = fmt.frac_bits, fmt.exp_bits
+    emin = 1 - fmt.bias
+    m.d.comb += [
+        u.sign.eq(x[fmt.width - 1]),
+        u.efield.eq(x[fb:fb + eb]),
+        u.frac.eq(x[:fb]),
+    ]
+    e_zero = u.efield == 0
+    e_ones = u.efield == (1 << eb) - 1
+    f_zero = u.frac == 0
+    sub = e_zero & ~f_zero
+    m.d.comb += [
+        u.zero.eq(e_zero & (f_zero | ftz)),
+        u.sub.eq(sub & ~ftz),
+        u.inf.eq(e_ones & f_zero),
+        u.nan.eq(e_ones & ~f_zero),
+        u.snan.eq(e_ones & ~f_zero & ~u.frac[fb - 1]),
+        u.sig.eq(Mux(e_zero, Mux(ftz, 0, u.frac), Cat(u.frac, Const(1, 1)))),
+        u.exp.eq(Mux(e_zero, emin, u.efield - fmt.bias)),
+    ]
+    return u
+
+
+def _pow2(n):
+    w = 1
+    while w < n:
+        w <<= 1
+    return w
+
+
+def lzc(m, value, name):
+    """Leading-zero count of ``value`` (a balanced tree of 2:1 muxes).  The result is
+    unspecified when ``value`` is zero."""
+    w = len(value)
+    pw = max(2, _pow2(w))
+    padded = Cat(Const(0, pw - w), value) if pw > w else value
+
+    def tree(v):
+        # returns (all_zero, count) for a power-of-two width slice
+        if len(v) == 2:
+            return ~(v[0] | v[1]), ~v[1]
+        h = len(v) // 2
+        zl, cl = tree(v[:h])
+        zh, ch = tree(v[h:])
+        return zl & zh, Cat(Mux(zh, cl, ch), zh)
+
+    _, count = tree(padded)
+    out = Signal(range(pw), name=name)
+    m.d.comb += out.eq(count)
+    return out
+
+
+def shift_right_sticky(m, value, amount, name):
+    """``value >> amount`` (amount saturating at the width) and the OR of the bits shifted out."""
+    w = len(value)
+    amt = Signal(range(w + 2), name=f"{name}_amt")
+    m.d.comb += amt.eq(Mux(amount > w + 1, w + 1, amount))
+    ext = Signal(2 * w + 1, name=f"{name}_ext")
+    m.d.comb += ext.eq(Cat(Const(0, w + 1), value) >> amt)
+    out = Signal(w, name=name)
+    sticky = Signal(name=f"{name}_sticky")
+    m.d.comb += [out.eq(ext[w + 1:]), sticky.eq(ext[:w + 1].any())]
+    return out, sticky
+
+
+def normalise(m, sig, name):
+    """Shift ``sig`` left so that its top bit is set; return (normalised sig, shift count)."""
+    count = lzc(m, sig, f"{name}_lz")
+    out = Signal(len(sig), name=name)
+    m.d.comb += out.eq((sig << count)[:len(sig)])
+    return out, count
+
+
+def round_increment(rm, sign, lsb, rnd, sticky):
+    """Whether to add one unit in the last place, per IEEE rounding direction ``rm``."""
+    return Mux(rm == RNE, rnd & (sticky | lsb),
+               Mux(rm == RTZ, 0,
+                   Mux(rm == RDN, sign & (rnd | sticky),
+                       ~sign & (rnd | sticky))))
+
+
+def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name):
+    """Round the nonzero value ``(-1)**sign * sig/2**(W-1) * 2**exp`` (``sig`` normalised, W >= p+2,
+    ``sticky`` = OR of all lower bits) to ``fmt`` under rounding direction ``rm``.
+
+    Returns ``(bits, flags)`` signals: the encoded result and NX/UF/OF.  Tininess is detected after
+    rounding (result rounded to p bits with an unbounded exponent below 2**emin).  In fast mode
+    (``ftz``) a result that IEEE rounding delivers as a (nonzero) subnormal becomes a zero of the
+    same sign with UF|NX; a tiny result that rounds to zero or up to the smallest normal is kept
+    (as in :mod:`golden.softfloat`).
+    """
+    p, eb = fmt.precision, fmt.exp_bits
+    w = len(sig)
+    assert w >= p + 2, (w, p)
+    emin = 1 - fmt.bias
+    emax = fmt.bias
+    es = exp_shape(fmt)
+
+    # rounding at the normal position, for the tininess test only
+    r_n = sig[w - p - 1]
+    s_n = sig[:w - p - 1].any() | sticky
+    inc_n = round_increment(rm, sign, sig[w - p], r_n, s_n)
+    carry_n = sig[w - p:].all() & inc_n
+
+    # denormalise (only when exp < emin)
+    dist = Signal(es, name=f"{name}_dist")
+    m.d.comb += dist.eq(emin - exp)
+    amount = Signal(range(w + 2), name=f"{name}_damt")
+    m.d.comb += amount.eq(Mux(dist <= 0, 0, Mux(dist > w + 1, w + 1, dist[:len(amount)])))
+    sig_d, lost = shift_right_sticky(m, sig, amount, f"{name}_den")
+
+    kept = sig_d[w - p:]
+    rnd = sig_d[w - p - 1]
+    stk = sig_d[:w - p - 1].any() | lost | sticky
+    inc = Signal(name=f"{name}_inc")
+    m.d.comb += inc.eq(round_increment(rm, sign, kept[0], rnd, stk))
+    inexact = Signal(name=f"{name}_inexact")
+    m.d.comb += inexact.eq(rnd | stk)
+
+    base = Signal(eb, name=f"{name}_base")       # biased exponent - 1 for normals, 0 for subnormals
+    m.d.comb += base.eq(Mux(exp >= emin, (exp - emin)[:eb], 0))
+    enc = Signal(eb + p - 1, name=f"{name}_enc")  # exponent field and fraction, after rounding
+    m.d.comb += enc.eq(Cat(Const(0, p - 1), base) + kept + inc)
+
+    overflow = Signal(name=f"{name}_ovf")
+    m.d.comb += overflow.eq((exp > emax) | (enc[p - 1:] == (1 << eb) - 1))
+    tiny = Signal(name=f"{name}_tiny")
+    m.d.comb += tiny.eq((exp < emin - 1) | ((exp == emin - 1) & ~carry_n))
+
+    to_inf = (rm == RNE) | ((rm == RUP) & ~sign) | ((rm == RDN) & sign)
+    inf_bits = ((1 << eb) - 1) << (p - 1)
+    max_bits = inf_bits - 1
+
+    bits = Signal(fmt.width, name=f"{name}_bits")
+    flags = Signal(5, name=f"{name}_flags")
+    with m.If(overflow):
+        m.d.comb += [bits.eq(Cat(Mux(to_inf, inf_bits, max_bits)[:fmt.width - 1], sign)),
+                     flags.eq(FLAG_OF | FLAG_NX)]
+    with m.Elif(ftz & (enc[p - 1:] == 0) & (enc != 0)):   # IEEE result subnormal: flush
+        m.d.comb += [bits.eq(Cat(Const(0, fmt.width - 1), sign)), flags.eq(FLAG_UF | FLAG_NX)]
+    with m.Else():
+        m.d.comb += [bits.eq(Cat(enc, sign)),
+                     flags.eq(Mux(inexact, FLAG_NX, 0) | Mux(inexact & tiny, FLAG_UF, 0))]
+    return bits, flags
+
+
+def unit_ports(fmt, op_width, *, fcc=False, busy=False):
+    """The port signature shared by the units (see docs/fpu.md)."""
+    from amaranth.lib.wiring import In, Out
+    ports = {
+        "i_valid": In(1),
+        "i_op": In(op_width),
+        "i_a": In(fmt.width),
+        "i_b": In(fmt.width),
+        "i_rm": In(2),
+        "i_ftz": In(1),
+        "o_valid": Out(1),
+        "o_result": Out(fmt.width),
+        "o_flags": Out(5),
+    }
+    if fcc:
+        ports["o_fcc"] = Out(1)
+    if busy:
+        ports["o_busy"] = Out(1)
+    return ports
+
+
+def op_width(slot_field):
+    """Width of an opcode field of the microinstruction (``"a_op"``, ``"m_op"``, ``"x_op"``)."""
+    return isa.FIELD[slot_field].width
