@@ -22,7 +22,7 @@ from types import SimpleNamespace
 
 from microasm.robots import Robot, exact_cos_sin
 
-__all__ = ["FLOAT_OPS", "link_rt", "fk", "rpy", "jacobian", "cartesian_error", "rnea",
+__all__ = ["FLOAT_OPS", "link_rt", "fk", "rpy", "jacobian", "cartesian_error", "rnea", "mass_matrix",
            "le_accumulate", "force_loop_terms", "seraji_step"]
 
 FLOAT_OPS = SimpleNamespace(sin=math.sin, cos=math.cos, sqrt=math.sqrt, atan2=math.atan2)
@@ -209,6 +209,73 @@ def rnea(robot: Robot, q, qd, qdd, ops=FLOAT_OPS, gravity=None):
         axis = [0.0, link.sin_alpha, link.cos_alpha]
         tau[i] = _dot(axis, n_i) if link.revolute else _dot(axis, f_i)
     return tau
+
+
+def mass_matrix(robot: Robot, q, ops=FLOAT_OPS):
+    """M(q) by the composite-rigid-body algorithm in the link frames (n x n lists, exactly symmetric).
+
+    Composite body i (links i..n) about origin i in frame i: mass m, first moment h, rotational
+    inertia K; the child's are rotated by R_{i+1} and shifted by r = R_{i+1} p*_{i+1}:
+    K += R K' R^T + m' (|r|^2 E - r r^T) + 2 (r . h_r) E - r h_r^T - h_r r^T, h += h_r + m' r.
+    A unit acceleration of joint i (axis u = (0, sa, ca) through origin i-1; origin i accelerates by
+    a = u x p*) needs f = m a + u x h and, about origin i-1, n = K u + h x a + p* x f (prismatic:
+    f = m u, n = h x u + p* x f); M_ji = u_j . n (or u_j . f) as (f, n) is carried down the chain,
+    f <- R_j f, n <- R_j n + p*_{j-1} x f."""
+    n = robot.n
+    rots, pstar, axes = [], [], []
+    for i, link in enumerate(robot.links):
+        ct, st, d = _joint_cs(link, q[i], ops)
+        R, _ = _link_rt(link, ct, st, d)
+        rots.append(R)
+        pstar.append([link.a, d * link.sin_alpha, d * link.cos_alpha])
+        axes.append([0.0, link.sin_alpha, link.cos_alpha])
+    comp = [None] * n
+    for i in range(n - 1, -1, -1):
+        link = robot.links[i]
+        m = link.mass
+        s = list(link.com)
+        Ic = link.inertia
+        ss = s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
+        K = [[Ic[a][b] + m * ((ss if a == b else 0.0) - s[a] * s[b]) for b in range(3)] for a in range(3)]
+        h = [m * x for x in s]
+        if i + 1 < n:
+            mc, hc, Kc = comp[i + 1]
+            R = rots[i + 1]
+            hr = _mv(R, hc)
+            RK = [[R[a][0] * Kc[0][b] + R[a][1] * Kc[1][b] + R[a][2] * Kc[2][b] for b in range(3)] for a in range(3)]
+            r = _mv(R, pstar[i + 1])
+            rr = _dot(r, r)
+            rh = _dot(r, hr)
+            for a in range(3):
+                for b in range(a, 3):
+                    t = RK[a][0] * R[b][0] + RK[a][1] * R[b][1] + RK[a][2] * R[b][2]
+                    t = t + mc * ((rr if a == b else 0.0) - r[a] * r[b]) - (r[a] * hr[b] + hr[a] * r[b])
+                    if a == b:
+                        t = t + (rh + rh)
+                    K[a][b] = K[a][b] + t
+                    if a != b:
+                        K[b][a] = K[a][b]
+            h = _add(h, _add(hr, [mc * x for x in r]))
+            m = m + mc
+        comp[i] = (m, h, K)
+    M = [[None] * n for _ in range(n)]
+    for i in range(n):
+        m, h, K = comp[i]
+        u, p = axes[i], pstar[i]
+        if robot.links[i].revolute:
+            acc = _cross(u, p)
+            f = _add([m * x for x in acc], _cross(u, h))
+            nm = _add(_add(_mv(K, u), _cross(h, acc)), _cross(p, f))
+        else:
+            f = [m * x for x in u]
+            nm = _add(_cross(h, u), _cross(p, f))
+        for j in range(i, -1, -1):
+            M[j][i] = M[i][j] = _dot(axes[j], nm) if robot.links[j].revolute else _dot(axes[j], f)
+            if j > 0:
+                R = rots[j]
+                f = _mv(R, f)
+                nm = _add(_mv(R, nm), _cross(pstar[j - 1], f))
+    return M
 
 
 def le_accumulate(M, C, g, qd, qdd):
