@@ -1,10 +1,10 @@
 """Golden CORDIC model (golden/cordic.py): IEEE/C99 special cases, flags, fast mode, the
 vectorised API, and the accuracy bounds (binary32 <= 1 ulp, binary64 <= 2 ulp).
 
-Cost: the default tests take ~5 s; the ``slow`` sweeps ~1.5 min (the 10**6-point binary32 sweep
-of docs/cordic.md for each function against float64 references, 30,000 binary64 points per
-function against the exact integer reference).  ``python -m golden.cordic_accuracy`` prints the
-histograms.
+Cost: the default tests take ~5 s; the ``slow`` sweeps ~1 min (250,000 binary32 points per
+function against float64 references, 30,000 binary64 points per function against the exact
+integer reference).  The 10**6-point binary32 sweep of docs/cordic.md is
+``python -m golden.cordic_accuracy --points 1000000``, which also prints the histograms.
 """
 
 import io
@@ -173,7 +173,7 @@ def test_harness_cli(capsys):
 
 @pytest.mark.slow
 def test_accuracy_sweep_binary32():
-    _sweep(F32, 1_000_000, "double", seed=21)
+    _sweep(F32, 250_000, "double", seed=21)
 
 
 @pytest.mark.slow

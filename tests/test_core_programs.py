@@ -1,0 +1,176 @@
+"""Directed programs on the RTL (Amaranth engine) against the ISS: the timing and halting corners
+of docs/architecture.md, including programs the assembler rejects but the hardware must still run
+exactly like the ISS (write-port priority, the abandoned divide, reserved values).
+
+All programs run in one Amaranth simulation per configuration (the core is reset between them);
+cost ~30 s.
+"""
+
+import struct
+
+import pytest
+
+from golden import iss
+from microasm.image import Image
+from rtl import engines, isa
+from rtl.isa import AddrMode, AluOp, AOp, Cond, HaltReason, MemOp, MOp, RoundingMode, SeqOp, XOp
+
+
+def W(**f):
+    return isa.encode({k: int(v) for k, v in f.items()})
+
+
+def f32(x):
+    return struct.unpack("<I", struct.pack("<f", x))[0]
+
+
+DATA = [f32(v) for v in (1.0, 2.0, 3.0, -4.5, 0.5, 1e-3, 7.0, 9.0)] + [0] * 8
+
+
+def img(words, data=DATA, ucode_depth=64, dmem_depth=32, fmt="binary32", entry=0):
+    return Image(format=fmt, ucode=list(words), data=list(data), ucode_depth=ucode_depth, dmem_depth=dmem_depth,
+                 entry=entry)
+
+
+HALT = W(sq_op=SeqOp.HALT)
+NOP = 0
+
+
+def ld(r, off, ar=0, mode=AddrMode.DIRECT, **kw):
+    return dict(mem_op=MemOp.LD, mem_r=r, mem_ar=ar, mem_mode=mode, mem_off=off & 0xFFFF, **kw)
+
+
+def st(r, off, ar=0, mode=AddrMode.DIRECT, **kw):
+    return dict(mem_op=MemOp.ST, mem_r=r, mem_ar=ar, mem_mode=mode, mem_off=off & 0xFFFF, **kw)
+
+
+LOADS = [W(**ld(1, 0)), W(**ld(2, 1)), W(**ld(3, 2)), W(**ld(4, 3)), NOP]
+
+PROGRAMS = {
+    # hardware loops: one-instruction bodies, li, nesting, count 0 (runs once, like the ISS)
+    "loop1": [W(sq_op=SeqOp.LOOP, sq_target=1, sq_count=5), W(**st(0, 8, mode=AddrMode.INDEXED), al_op=AluOp.LDLI,
+              al_d=1), HALT],
+    "loop_count1": [W(sq_op=SeqOp.LOOP, sq_target=1, sq_count=1), W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
+                    HALT],
+    "loop_count0": [W(sq_op=SeqOp.LOOP, sq_target=1, sq_count=0), W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
+                    HALT],
+    "loop2": [W(sq_op=SeqOp.LOOP, sq_target=2, sq_count=3), W(al_op=AluOp.LDLI, al_d=2),
+              W(**st(0, 8, ar=2, mode=AddrMode.INDEXED), al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=2), HALT],
+    "nested4": [W(sq_op=SeqOp.LOOP, sq_target=9, sq_count=2),
+                W(sq_op=SeqOp.LOOP, sq_target=8, sq_count=2),
+                W(sq_op=SeqOp.LOOP, sq_target=7, sq_count=2),
+                W(sq_op=SeqOp.LOOP, sq_target=6, sq_count=3),
+                W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
+                W(al_op=AluOp.LDLI, al_d=2),
+                W(**st(0, 16, ar=2, mode=AddrMode.INDEXED)),
+                W(al_op=AluOp.ADDI, al_d=3, al_s=3, al_imm=1),
+                W(al_op=AluOp.LDLI, al_d=4),
+                W(al_op=AluOp.ADDI, al_d=5, al_s=5, al_imm=1),
+                HALT],
+    "loop_overflow": [W(sq_op=SeqOp.LOOP, sq_target=9, sq_count=2)] * 5 + [NOP] * 5 + [HALT],
+    "halt_in_loop": [W(sq_op=SeqOp.LOOP, sq_target=6, sq_count=4), W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
+                     W(al_op=AluOp.CMPI, al_s=1, al_imm=3), W(sq_op=SeqOp.BR, sq_cond=Cond.NZ, sq_target=4), HALT,
+                     NOP, NOP, HALT],
+    # calls
+    "call_ret": [W(sq_op=SeqOp.CALL, sq_target=4), W(al_op=AluOp.ADDI, al_d=2, al_s=2, al_imm=1),
+                 W(sq_op=SeqOp.CALL, sq_target=4), HALT,
+                 W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1), W(sq_op=SeqOp.RET)],
+    "call_overflow": [W(sq_op=SeqOp.CALL, sq_target=0, al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1)],
+    "ret_underflow": [W(al_op=AluOp.LDI, al_d=1, al_imm=7), W(sq_op=SeqOp.RET, al_op=AluOp.LDI, al_d=2, al_imm=9)],
+    "call_in_loop": [W(sq_op=SeqOp.LOOP, sq_target=4, sq_count=3), W(sq_op=SeqOp.CALL, sq_target=6), NOP, NOP, NOP,
+                     HALT, W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1), W(sq_op=SeqOp.RET)],
+    # branches on every condition, taken and not taken
+    "branches": [W(al_op=AluOp.LDI, al_d=1, al_imm=0), W(sq_op=SeqOp.BR, sq_cond=Cond.Z, sq_target=3),
+                 W(al_op=AluOp.ADDI, al_d=7, al_s=7, al_imm=100),
+                 W(al_op=AluOp.CMPI, al_s=1, al_imm=1), W(sq_op=SeqOp.BR, sq_cond=Cond.NN, sq_target=7),
+                 W(sq_op=SeqOp.BR, sq_cond=Cond.N, sq_target=7), W(al_op=AluOp.ADDI, al_d=7, al_s=7, al_imm=1),
+                 W(sq_op=SeqOp.BR, sq_cond=Cond.NZ, sq_target=9), W(al_op=AluOp.ADDI, al_d=7, al_s=7, al_imm=10),
+                 W(sq_op=SeqOp.BR, sq_cond=7, sq_target=11), W(al_op=AluOp.ADDI, al_d=6, al_s=6, al_imm=1), HALT],
+    "fp_branch": LOADS + [W(a_op=AOp.CLT, a_s1=1, a_s2=2), NOP, W(sq_op=SeqOp.BR, sq_cond=Cond.FT, sq_target=9),
+                          W(al_op=AluOp.LDI, al_d=1, al_imm=1), W(a_op=AOp.CEQ, a_s1=1, a_s2=2),
+                          W(sq_op=SeqOp.BR, sq_cond=Cond.FF, sq_target=13, a_op=AOp.CLE, a_s1=2, a_s2=2),
+                          W(al_op=AluOp.LDI, al_d=2, al_imm=1), W(sq_op=SeqOp.BR, sq_cond=Cond.FT, sq_target=15),
+                          HALT, W(al_op=AluOp.LDI, al_d=3, al_imm=1), HALT, NOP, HALT],
+    # exposed pipeline: reading too early gets the old value; writes land after exactly L cycles
+    "early_reads": LOADS + [W(a_op=AOp.ADD, a_d=5, a_s1=1, a_s2=2, m_op=MOp.MUL, m_d=6, m_s1=3, m_s2=4),
+                            W(a_op=AOp.MOV, a_d=7, a_s1=5), W(a_op=AOp.MOV, a_d=8, a_s1=5),
+                            W(a_op=AOp.MOV, a_d=9, a_s1=5), W(a_op=AOp.MOV, a_d=10, a_s1=5, **st(6, 9)),
+                            W(a_op=AOp.MOV, a_d=11, a_s1=6, **ld(12, 9)), W(**ld(13, 9)),
+                            W(a_op=AOp.MOV, a_d=14, a_s1=12),
+                            W(a_op=AOp.MOV, a_d=15, a_s1=12), HALT],
+    # write-port / same-register priority (the assembler rejects these; the hardware defines them)
+    "port_priority": LOADS + [W(a_op=AOp.ADD, a_d=5, a_s1=1, a_s2=2, m_op=MOp.MUL, m_d=5, m_s1=1, m_s2=2),
+                              NOP, W(a_op=AOp.MIN, a_d=6, a_s1=3, a_s2=4, **ld(5, 6)),
+                              W(a_op=AOp.NEG, a_d=6, a_s1=1), NOP, NOP, HALT],
+    "port_a_oversubscribed": LOADS + [W(a_op=AOp.ADD, a_d=5, a_s1=1, a_s2=2), W(a_op=AOp.FTOI, a_d=6, a_s1=4),
+                                      W(a_op=AOp.MAX, a_d=7, a_s1=3, a_s2=4), W(a_op=AOp.ABS, a_d=8, a_s1=4),
+                                      W(a_op=AOp.ADD, a_d=9, a_s1=1, a_s2=1), W(a_op=AOp.ITOF, a_d=9, a_s1=6),
+                                      NOP, W(a_op=AOp.CPSGN, a_d=9, a_s1=1, a_s2=4), NOP, NOP, HALT],
+    "sincos_same_dest": LOADS + [W(x_op=XOp.SINCOS, x_d=5, x_d2=5, x_s1=4), W(x_op=XOp.SINCOS, x_d=6, x_d2=7, x_s1=3),
+                                 W(x_op=XOp.ATAN2, x_d=8, x_s1=1, x_s2=4), HALT],
+    "div_abandoned": LOADS + [W(x_op=XOp.DIV, x_d=5, x_s1=1, x_s2=3), NOP, NOP,
+                              W(x_op=XOp.SQRT, x_d=6, x_s1=3, x_rm=2), W(x_op=XOp.DIV, x_d=7, x_s1=1, x_s2=0),
+                              HALT],
+    "halt_in_flight": LOADS + [W(x_op=XOp.COS, x_d=5, x_s1=4, a_op=AOp.SUB, a_d=6, a_s1=1, a_s2=2, sq_op=SeqOp.HALT)],
+    "alu_beats_postinc": [W(al_op=AluOp.STRIDE, al_d=1, al_imm=3), W(al_op=AluOp.LDI, al_d=1, al_imm=2),
+                          W(**ld(1, 0, ar=1, mode=AddrMode.POSTINC), al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=5),
+                          W(**ld(2, 0, ar=1, mode=AddrMode.POSTINC)), W(**st(2, 0, ar=1, mode=AddrMode.POSTINC)),
+                          W(al_op=AluOp.STRIDE, al_d=0, al_imm=5), W(al_op=AluOp.SUB, al_d=3, al_s=0, al_imm=1), HALT],
+    "addr_wrap": [W(al_op=AluOp.LDI, al_d=1, al_imm=0xFFFF), W(**ld(1, 2, ar=1)), W(**st(0, 0x41, ar=0)),
+                  W(**ld(2, 0xFFFE, ar=1, mode=AddrMode.INDEXED)), NOP, W(**st(2, 33)), HALT],
+    # reserved values behave as in the ISS: unknown opcodes are NOPs, rounding 5..7 is dynamic
+    "reserved": LOADS + [W(a_op=31, a_d=5, a_s1=1, a_s2=2, sq_op=7), W(a_op=AOp.ADD, a_rm=7, a_d=6, a_s1=1, a_s2=6),
+                         W(mem_op=3, mem_r=7, mem_off=2, x_op=7, m_op=3, m_d=9), W(a_op=AOp.FTOD, a_d=10, a_s1=1),
+                         NOP, NOP, NOP, HALT],
+    "flags": LOADS + [W(x_op=XOp.DIV, x_d=5, x_s1=1, x_s2=0), W(m_op=MOp.MUL, m_d=6, m_s1=3, m_s2=3, m_rm=3),
+                      W(a_op=AOp.SUB, a_d=7, a_s1=1, a_s2=1, a_rm=3), W(a_op=AOp.CLT, a_s1=1, a_s2=0), HALT],
+    # running off the end of microcode memory
+    "pc_range": [NOP] * 16,
+    "pc_range_branch": [W(sq_op=SeqOp.BR, sq_target=40)],
+}
+
+CONFIGS = {name: {} for name in PROGRAMS}
+CONFIGS["pc_range"] = {"ucode_depth": 16}
+CONFIGS["pc_range_branch"] = {"ucode_depth": 32}
+
+RUNS = [(name, {}) for name in PROGRAMS] + [
+    ("nested4", {"rounding": RoundingMode.RUP, "ftz": True}),
+    ("early_reads", {"cycle_limit": 1}),
+    ("early_reads", {"cycle_limit": 7}),
+    ("branches", {"cycle_limit": 4}),     # the limit passes during a taken branch's bubbles
+    ("branches", {"cycle_limit": 5}),
+    ("call_ret", {"start_pc": 4}),        # RET with an empty stack
+    ("call_ret", {"start_pc": 1}),
+    ("loop1", {"start_pc": 60}),          # start beyond the program: NOPs, then PC_RANGE at 64
+    ("loop1", {"start_pc": 0xFFFF}),      # start outside microcode memory
+    ("halt_in_flight", {"cycle_limit": 6}),
+    ("flags", {"rounding": RoundingMode.RDN}),
+]
+
+
+def _image(name):
+    return img(PROGRAMS[name], **CONFIGS[name])
+
+
+@pytest.fixture(scope="module")
+def results():
+    jobs, refs = [], []
+    for name, kw in RUNS:
+        image = _image(name)
+        refs.append(iss.run(image, **kw))
+        jobs.append(engines.HarnessJob(image, **kw))
+    return refs, engines.run_batch_amaranth(jobs)
+
+
+@pytest.mark.parametrize("k", range(len(RUNS)), ids=[f"{n}-{kw}" if kw else n for n, kw in RUNS])
+def test_program(results, k):
+    refs, outs = results
+    r, o = refs[k], outs[k]
+    assert o.state() == r.state()
+
+
+def test_halt_reasons_covered(results):
+    refs, _ = results
+    seen = {r.halt_reason for r in refs}
+    assert seen >= {HaltReason.HALT, HaltReason.CALL_OVERFLOW, HaltReason.RET_UNDERFLOW, HaltReason.LOOP_OVERFLOW,
+                    HaltReason.PC_RANGE, HaltReason.CYCLE_LIMIT}
