@@ -489,3 +489,48 @@ VECTOR_OPS = {
     "abs_": vabs, "neg": vneg, "copysign": vcopysign, "eq": veq, "lt": vlt, "le": vle,
     "to_i32": vto_i32, "from_i32": vfrom_i32, "f32_to_f64": vf32_to_f64, "f64_to_f32": vf64_to_f32,
 }
+
+
+_BY_NAME_CMP = {"eq": (False, "eq"), "eq_signaling": (True, "eq"), "lt": (True, "lt"), "lt_quiet": (False, "lt"),
+                "le": (True, "le"), "le_quiet": (False, "le")}
+
+
+def by_name(function, fmt, rm, ftz, ops):
+    """Run a TestFloat-named function (``f32_add``, ``f64_le_quiet``, ``f32_to_i32``, ``i32_to_f64``,
+    ``f32_to_f64``, ``f64_to_f32``, and ``fNN_min``/``max``/``minimum_number``/``maximum_number``/``abs``/
+    ``neg``/``copysign``/``mov``) on the rows of ``ops`` (uint64, shape (n, k)); returns
+    (results uint64[n], flags uint8[n]), comparisons as 0/1.  ``fmt`` is the format of the unit
+    that runs it (binary64 for the two format conversions).  Other names: NotImplementedError."""
+    from rtl.isa import FORMATS
+    fmt = fmt if isinstance(fmt, Format) else FORMATS[fmt]
+    ops = np.asarray(ops, dtype=np.uint64)
+    a = ops[:, 0]
+    b = ops[:, 1] if ops.shape[1] > 1 else None
+    op = function[4:] if function.startswith(("f32_", "f64_")) else function
+    if op in ("add", "sub", "mul", "div"):
+        return {"add": vadd, "sub": vsub, "mul": vmul, "div": vdiv}[op](fmt, a, b, rm, ftz)
+    if op == "sqrt":
+        return vsqrt(fmt, a, rm, ftz)
+    if op in _BY_NAME_CMP:
+        signaling, base = _BY_NAME_CMP[op]
+        r, f = {"eq": veq, "lt": vlt, "le": vle}[base](fmt, a, b, signaling=signaling, ftz=ftz)
+        return np.asarray(r).astype(np.uint64), f
+    if op in ("min", "minimum_number"):
+        return vminimum_number(fmt, a, b, ftz)
+    if op in ("max", "maximum_number"):
+        return vmaximum_number(fmt, a, b, ftz)
+    if op in ("abs", "neg"):
+        return (vabs if op == "abs" else vneg)(fmt, a)
+    if op == "copysign":
+        return vcopysign(fmt, a, b)
+    if op == "mov":
+        return a.copy(), np.zeros(len(a), dtype=np.uint8)
+    if op == "to_i32":
+        return vto_i32(fmt, a, rm, ftz)
+    if function.startswith("i32_to_"):
+        return vfrom_i32(fmt, a, rm)
+    if function == "f32_to_f64":
+        return vf32_to_f64(a, ftz)
+    if function == "f64_to_f32":
+        return vf64_to_f32(a, rm, ftz)
+    raise NotImplementedError(function)

@@ -233,23 +233,7 @@ def golden_engine(function, fmt, rm, ftz, operands):
         if op == "atan2":
             return cordic.vatan2(fmt, a, ops[:, 1], ftz=ftz)
         return getattr(cordic, "v" + op)(fmt, a, ftz=ftz)
-    if op in ("add", "sub", "mul", "div"):
-        return getattr(sv, "v" + op)(fmt, a, ops[:, 1], rm, ftz)
-    if op == "sqrt":
-        return sv.vsqrt(fmt, a, rm, ftz)
-    if op in _CMP:
-        base, signaling = _CMP[op]
-        r, f = getattr(sv, "v" + base)(fmt, a, ops[:, 1], signaling=signaling, ftz=ftz)
-        return r.astype(np.uint64), f
-    if op == "to_i32":
-        return sv.vto_i32(fmt, a, rm, ftz)
-    if function.startswith("i32_to_"):
-        return sv.vfrom_i32(fmt, a, rm)
-    if function == "f32_to_f64":
-        return sv.vf32_to_f64(a, ftz)
-    if function == "f64_to_f32":
-        return sv.vf64_to_f32(a, rm, ftz)
-    raise NotImplementedError(function)
+    return sv.by_name(function, fmt, rm, ftz, ops)
 
 
 def scalar_reference(function, fmt, rm, ftz, operands):

@@ -119,43 +119,9 @@ def nan_mask(kind, x):
 
 
 def reference(function, fmt, rm, ftz, ops):
-    """The golden model (golden.softfloat_vec) for an engine function name."""
+    """The golden model (golden.softfloat_vec.by_name) for an engine function name."""
     from golden import softfloat_vec as sv
-    fmt = fmt if isinstance(fmt, isa.Format) else isa.FORMATS[fmt]
-    a = ops[:, 0]
-    b = ops[:, 1] if ops.shape[1] > 1 else None
-    op = function[4:] if function.startswith(("f32_", "f64_")) else function
-    cmp = {"eq": ("veq", False), "eq_signaling": ("veq", True), "lt": ("vlt", True),
-           "lt_quiet": ("vlt", False), "le": ("vle", True), "le_quiet": ("vle", False)}
-    if op in ("add", "sub", "mul", "div"):
-        return getattr(sv, "v" + op)(fmt, a, b, rm, ftz)
-    if op == "sqrt":
-        return sv.vsqrt(fmt, a, rm, ftz)
-    if op in cmp:
-        name, sig = cmp[op]
-        r, f = getattr(sv, name)(fmt, a, b, signaling=sig, ftz=ftz)
-        return np.asarray(r).astype(np.uint64), f
-    if op in ("min", "minimum_number"):
-        return sv.vminimum_number(fmt, a, b, ftz)
-    if op in ("max", "maximum_number"):
-        return sv.vmaximum_number(fmt, a, b, ftz)
-    if op == "abs":
-        return sv.vabs(fmt, a)
-    if op == "neg":
-        return sv.vneg(fmt, a)
-    if op == "copysign":
-        return sv.vcopysign(fmt, a, b)
-    if op == "mov":
-        return a.copy(), np.zeros(len(a), dtype=np.uint8)
-    if op == "to_i32":
-        return sv.vto_i32(fmt, a, rm, ftz)
-    if function.startswith("i32_to_"):
-        return sv.vfrom_i32(fmt, a, rm)
-    if function == "f32_to_f64":
-        return sv.vf32_to_f64(a, ftz)
-    if function == "f64_to_f32":
-        return sv.vf64_to_f32(a, rm, ftz)
-    raise NotImplementedError(function)
+    return sv.by_name(function, fmt, rm, ftz, ops)
 
 
 def compare(function, got, got_flags, want, want_flags, nan_any=True):
