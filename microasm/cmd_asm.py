@@ -120,6 +120,10 @@ def listing(image) -> str:
     return "\n".join(lines) + "\n"
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 def _write_all(files):
     """Write every (path, text) or nothing: temporary files first, then renames."""
     tmps = []
@@ -129,9 +133,10 @@ def _write_all(files):
             if path.parent and not path.parent.exists():
                 raise UsageError(f"cannot write {path}: directory {path.parent} does not exist")
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+            tmps.append((tmp, path))
             with os.fdopen(fd, "w") as f:
                 f.write(text)
-            tmps.append((tmp, path))
+            os.chmod(tmp, 0o666 & ~_UMASK)      # mkstemp makes 0600 files; outputs get the usual mode
         for tmp, path in tmps:
             os.replace(tmp, path)
         tmps = []
