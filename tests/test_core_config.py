@@ -29,6 +29,7 @@ def test_constructor_accepts(fmt):
     ({"dmem_depth": 4096.0}, TypeError, "RAP: dmem_depth must be an int, not 4096.0"),
     ({"ucode_depth": True}, TypeError, "RAP: ucode_depth must be an int, not True"),
 ])
+@pytest.mark.filterwarnings("ignore:.*created but never used")   # the half-built object is dropped
 def test_constructor_rejects(kwargs, exc, msg):
     kw = {"fmt": "binary32", **kwargs}
     with pytest.raises(exc) as info:
