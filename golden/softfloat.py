@@ -308,53 +308,31 @@ def _build(fmt: Format):
             return a & S
         return a
 
-    def eq(a, b, signaling=False, ftz=False):
+    def order_keys(a, b, signaling, ftz):
+        """Integers ordered like the two (non-NaN) operands, or None and the flags of an
+        unordered comparison (NV when signalling or when either operand is a signalling NaN)."""
         ma = a & MAG
         mb = b & MAG
         if ma > INF or mb > INF:
-            if signaling:
-                return False, NV
-            return False, nan_result(a, b)[1]
+            return None, (NV if signaling else nan_result(a, b)[1])
         if ftz:
             if ma < H:
                 ma = 0
             if mb < H:
                 mb = 0
-        ka = -ma if a & S else ma
-        kb = -mb if b & S else mb
-        return ka == kb, 0
+        return (-ma if a & S else ma, -mb if b & S else mb), 0
+
+    def eq(a, b, signaling=False, ftz=False):
+        k, fl = order_keys(a, b, signaling, ftz)
+        return k is not None and k[0] == k[1], fl
 
     def lt(a, b, signaling=True, ftz=False):
-        ma = a & MAG
-        mb = b & MAG
-        if ma > INF or mb > INF:
-            if signaling:
-                return False, NV
-            return False, nan_result(a, b)[1]
-        if ftz:
-            if ma < H:
-                ma = 0
-            if mb < H:
-                mb = 0
-        ka = -ma if a & S else ma
-        kb = -mb if b & S else mb
-        return ka < kb, 0
+        k, fl = order_keys(a, b, signaling, ftz)
+        return k is not None and k[0] < k[1], fl
 
     def le(a, b, signaling=True, ftz=False):
-        ma = a & MAG
-        mb = b & MAG
-        if ma > INF or mb > INF:
-            if signaling:
-                return False, NV
-            return False, nan_result(a, b)[1]
-        if ftz:
-            if ma < H:
-                ma = 0
-            if mb < H:
-                mb = 0
-        ka = -ma if a & S else ma
-        kb = -mb if b & S else mb
-        return ka <= kb, 0
+        k, fl = order_keys(a, b, signaling, ftz)
+        return k is not None and k[0] <= k[1], fl
 
     def minmax(a, b, ftz, want_max):
         ma = a & MAG
