@@ -1,6 +1,8 @@
 """The RAP top level: constructor checks, ``microasm export-verilog``, Verilator lint of the export,
 engine argument checks.  Cost: ~30-60 s (one Verilog conversion and its lint)."""
 
+import gc
+
 import pytest
 
 from microasm.cli import main
@@ -35,6 +37,8 @@ def test_constructor_rejects(kwargs, exc, msg):
     with pytest.raises(exc) as info:
         RAP(kw.pop("fmt"), **kw)
     assert str(info.value) == msg
+    del info
+    gc.collect()        # drop the half-built object here, where its warning is filtered
 
 
 def test_export_verilog_and_lint(tmp_path, capsys):
