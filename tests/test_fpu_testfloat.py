@@ -10,7 +10,6 @@ each the first time); the Amaranth samples ~20 s.
 
 import gzip
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,9 +17,9 @@ import pytest
 from rtl import isa
 from rtl.fpu import engines, stimulus
 
-TESTFLOAT = Path(__file__).resolve().parents[2] / "shared" / "testfloat"
-if not TESTFLOAT.is_dir():
-    TESTFLOAT = Path("/work/shared/testfloat")
+from .conftest import testfloat_dir as _testfloat_dir
+
+TESTFLOAT = _testfloat_dir()       # <repo>/../shared/testfloat, or $RAP_TESTFLOAT
 FILES = sorted(TESTFLOAT.glob("*.txt.gz"))
 MODES = {"rnear_even": isa.RoundingMode.RNE, "rminMag": isa.RoundingMode.RTZ,
          "rmin": isa.RoundingMode.RDN, "rmax": isa.RoundingMode.RUP}
