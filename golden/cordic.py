@@ -411,38 +411,31 @@ def _dtype(fmt):
     return np.uint32 if _check(fmt).width == 32 else np.uint64
 
 
+def _vmap(fn, fmt, args, ftz, n=2):
+    """Apply the scalar ``fn(fmt, *operands, ftz)`` element-wise over broadcast arrays; returns its
+    ``n`` results as arrays (bit patterns in the format's dtype, the last one the uint8 flags)."""
+    args = np.broadcast_arrays(*(np.asarray(x) for x in args))
+    shape = args[0].shape
+    out = [fn(fmt, *map(int, ops), ftz) for ops in zip(*(x.ravel().tolist() for x in args))]
+    dts = [_dtype(fmt)] * (n - 1) + [np.uint8]
+    return tuple(np.array([o[k] for o in out], dtype=dts[k]).reshape(shape) for k in range(n))
+
+
 def vsin(fmt, a, ftz=False):
     """Arrays (bits, flags) of sin over the array of bit patterns ``a``."""
-    a = np.asarray(a)
-    out = [sin(fmt, int(v), ftz) for v in a.ravel().tolist()]
-    bits = np.array([o[0] for o in out], dtype=_dtype(fmt)).reshape(a.shape)
-    flags = np.array([o[1] for o in out], dtype=np.uint8).reshape(a.shape)
-    return bits, flags
+    return _vmap(sin, fmt, (a,), ftz)
 
 
 def vcos(fmt, a, ftz=False):
-    a = np.asarray(a)
-    out = [cos(fmt, int(v), ftz) for v in a.ravel().tolist()]
-    bits = np.array([o[0] for o in out], dtype=_dtype(fmt)).reshape(a.shape)
-    flags = np.array([o[1] for o in out], dtype=np.uint8).reshape(a.shape)
-    return bits, flags
+    """Arrays (bits, flags) of cos over the array of bit patterns ``a``."""
+    return _vmap(cos, fmt, (a,), ftz)
 
 
 def vsincos(fmt, a, ftz=False):
     """Arrays (sin_bits, cos_bits, flags)."""
-    a = np.asarray(a)
-    out = [sincos(fmt, int(v), ftz) for v in a.ravel().tolist()]
-    dt = _dtype(fmt)
-    sb = np.array([o[0] for o in out], dtype=dt).reshape(a.shape)
-    cb = np.array([o[1] for o in out], dtype=dt).reshape(a.shape)
-    flags = np.array([o[2] for o in out], dtype=np.uint8).reshape(a.shape)
-    return sb, cb, flags
+    return _vmap(sincos, fmt, (a,), ftz, n=3)
 
 
 def vatan2(fmt, y, x, ftz=False):
     """Arrays (bits, flags) of atan2(y, x) (broadcast)."""
-    y, x = np.broadcast_arrays(np.asarray(y), np.asarray(x))
-    out = [atan2(fmt, int(a), int(b), ftz) for a, b in zip(y.ravel().tolist(), x.ravel().tolist())]
-    bits = np.array([o[0] for o in out], dtype=_dtype(fmt)).reshape(y.shape)
-    flags = np.array([o[1] for o in out], dtype=np.uint8).reshape(y.shape)
-    return bits, flags
+    return _vmap(atan2, fmt, (y, x), ftz)
