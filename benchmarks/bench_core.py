@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from golden import iss  # noqa: E402
+from microasm import engines  # noqa: E402
 from microasm.assembler import assemble_file  # noqa: E402
-from rtl import engines  # noqa: E402
 
 
 def main(argv=None):

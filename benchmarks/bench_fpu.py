@@ -14,8 +14,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from golden import stimulus  # noqa: E402
 from rtl import isa  # noqa: E402
-from rtl.fpu import engines, stimulus  # noqa: E402
+from rtl.fpu import engines  # noqa: E402
 
 DEFAULT = ["f32_add", "f32_mul", "f32_div", "f32_sqrt", "f32_lt", "f32_to_i32", "f32_abs",
            "f64_add", "f64_mul", "f64_div", "f64_sqrt", "f64_le_quiet", "f64_to_f32", "f64_neg"]

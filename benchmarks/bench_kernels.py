@@ -21,10 +21,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from golden.robots import load_robot  # noqa: E402
 from microasm.kernels.cli import PER_PERIOD, controller_split  # noqa: E402
 from microasm.kernels.kernels import KERNELS, TABLE1, compile_kernel, sample_inputs  # noqa: E402
 from microasm.kernels.runner import assemble, expected_bits, run_compiled  # noqa: E402
-from microasm.robots import load_robot  # noqa: E402
 
 
 def main(argv=None):

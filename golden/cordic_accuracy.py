@@ -31,7 +31,8 @@ from fractions import Fraction
 import numpy as np
 
 from golden import cordic
-from golden.cordic import _PI, _PI_BITS
+from rtl.cordic_params import PI_BITS as _PI_BITS
+from rtl.cordic_params import PI_FIXED as _PI
 from rtl.isa import FORMATS
 
 R = 320          # fixed-point fraction bits of the exact reference

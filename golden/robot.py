@@ -1,6 +1,6 @@
 """float64 reference robot mathematics for RAP's kernels (documented in ``docs/robots.md``).
 
-Every function takes a :class:`microasm.robots.Robot` and NumPy arrays.  The kernel-level
+Every function takes a :class:`golden.robots.Robot` and NumPy arrays.  The kernel-level
 functions (``fk``, ``jacobian``, ``cartesian_error``, ``controller``, ``rnea``, ``le_terms``,
 ``le_accumulate``, ``force_loop``, ``seraji``) return a ``dict`` of named arrays whose keys are
 the JSON names used by ``microasm eval``; :data:`KERNELS` and :func:`evaluate` map a kernel name
@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from microasm.robots import Robot, exact_cos_sin
+from golden.robots import Robot, exact_cos_sin
 
 __all__ = [
     "link_transform", "link_transforms", "fk", "rpy_from_R", "R_from_rpy", "jacobian_matrix",

@@ -20,7 +20,7 @@ Layouts: vectors are lists; a 3x3 matrix is a list of 3 rows; a pose is the 3x4 
 import math
 from types import SimpleNamespace
 
-from microasm.robots import Robot, exact_cos_sin
+from golden.robots import Robot, exact_cos_sin
 
 __all__ = ["FLOAT_OPS", "link_rt", "fk", "rpy", "jacobian", "cartesian_error", "rnea", "mass_matrix",
            "le_accumulate", "force_loop_terms", "seraji_step"]

@@ -16,7 +16,7 @@ COMMAND_MODULES = (
     "microasm.cmd_asm",          # asm, disasm, run
     "microasm.vectors",          # vectors
     "microasm.kernels.cli",      # robots, compile, eval, report
-    "rtl.cli",                   # export-verilog
+    "microasm.cmd_rtl",          # export-verilog
 )
 
 

@@ -11,6 +11,7 @@ from rtl import isa
 
 from .assembler import assemble_file
 from .disasm import disassemble, disassemble_word
+from .engines import run_image
 from .errors import UsageError
 from .image import Image
 
@@ -259,20 +260,6 @@ def _ranges(image, args):
             raise UsageError(f"--mem {spec}: outside data memory (0..{image.dmem_depth - 1})")
         out.append((f"mem[{s}:{s + n}]", s, n))
     return out
-
-
-def run_image(image, engine, *, rounding, ftz, cycle_limit, vcd=None):
-    if engine == "iss":
-        from golden.iss import run
-        try:
-            return run(image, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit)
-        except RuntimeError as e:
-            raise UsageError(f"{e}; use --cycle-limit") from None
-    try:
-        from rtl import engines
-    except ModuleNotFoundError as e:
-        raise UsageError(f"engine '{engine}' is not available ({e})") from None
-    return engines.run(image, engine=engine, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, vcd=vcd)
 
 
 def flag_names(flags):

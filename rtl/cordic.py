@@ -28,7 +28,7 @@ from amaranth.hdl import Cat, Const, Module, Mux, Signal, signed
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
-from golden import cordic as g
+from rtl import cordic_params as g
 from rtl import isa
 
 __all__ = ["Cordic", "IPC"]

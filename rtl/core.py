@@ -367,7 +367,7 @@ class RAP(wiring.Component):
             m.d.sync += [rdata_q.eq(rdata), dm_q.eq(dm_sel)]
         m.d.comb += self.bus_rdata.eq(Mux(dm_q, dmem.h_rdata, rdata_q))
 
-        # signals for waveform viewers, under readable names (rtl.engines puts them in the .gtkw file)
+        # signals for waveform viewers, under readable names (microasm.engines puts them in the .gtkw file)
         probes = {}
 
         def probe(name, value):

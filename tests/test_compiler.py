@@ -177,8 +177,8 @@ def test_spilling_with_few_registers():
 
 def test_kernel_spills_bit_exact():
     from golden.robot import rnea  # noqa: F401  (the reference exists)
+    from golden.robots import load_robot
     from microasm.kernels.kernels import build
-    from microasm.robots import load_robot
     robot = load_robot("puma560")
     g = build("rnea", robot)
     rng = np.random.default_rng(1)

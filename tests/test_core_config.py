@@ -5,9 +5,10 @@ import gc
 
 import pytest
 
+from microasm import engines
 from microasm.cli import main
 from microasm.image import Image
-from rtl import engines, isa
+from rtl import isa
 from rtl.core import RAP
 
 

@@ -1,4 +1,4 @@
-"""``rtl.engines.run`` on both engines: run settings reach the hardware, waveforms are written.
+"""``microasm.engines.run`` on both engines: run settings reach the hardware, waveforms are written.
 Cost: ~15 s (Amaranth) plus the shared binary32 Verilator build; the Verilator waveform test
 needs its own tracing build and is marked slow."""
 
@@ -7,8 +7,9 @@ from pathlib import Path
 import pytest
 
 from golden import iss
+from microasm import engines
 from microasm.assembler import assemble_file, assemble_text
-from rtl import engines, isa
+from rtl import isa
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -11,8 +11,9 @@ import struct
 import pytest
 
 from golden import iss
+from microasm import engines
 from microasm.image import Image
-from rtl import engines, isa
+from rtl import isa
 from rtl.isa import AddrMode, AluOp, AOp, Cond, HaltReason, MemOp, MOp, RoundingMode, SeqOp, XOp
 
 

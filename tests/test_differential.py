@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from golden import iss
-from microasm import randprog
+from microasm import engines, randprog
 from microasm.assembler import assemble_file
-from rtl import engines, isa
+from rtl import isa
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = sorted((ROOT / "examples").glob("*.uasm"))

@@ -16,8 +16,9 @@ import zlib
 import numpy as np
 import pytest
 
+from golden import stimulus
 from rtl import isa
-from rtl.fpu import engines, stimulus
+from rtl.fpu import engines
 
 N_IEEE = 20000
 N_FTZ = 10000

@@ -14,8 +14,9 @@ import re
 import numpy as np
 import pytest
 
+from golden import stimulus
 from rtl import isa
-from rtl.fpu import engines, stimulus
+from rtl.fpu import engines
 
 from .conftest import testfloat_dir as _testfloat_dir
 

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
+from golden import stimulus
 from rtl import isa
-from rtl.fpu import engines, stimulus
+from rtl.fpu import engines
 from rtl.fpu.add import FPAdd
 from rtl.fpu.compare import FPCompare
 from rtl.fpu.convert import FPConvert

@@ -369,7 +369,7 @@ async def hostif_reset_state(dut):
 # ------------------------------------------------------------------------------------------
 
 def _verilog():
-    from rtl.engines import verilog_text  # the exported top level (disk-cached conversion)
+    from microasm.engines import verilog_text  # the exported top level (disk-cached conversion)
     return verilog_text("binary32", UCODE_DEPTH, DMEM_DEPTH)
 
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from golden import robot as ref
+from golden.robots import load_robot
 from microasm.kernels.kernels import DLS_LAMBDA2, KERNELS, TABLE1, c_zero_pattern, compile_kernel, sample_inputs
 from microasm.kernels.runner import assemble, decode, expected_bits, run_compiled
-from microasm.robots import load_robot
 from rtl import isa
 
 ROBOTS = ("puma560", "stanford")

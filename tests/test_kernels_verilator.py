@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from golden.iss import ISS
+from golden.robots import load_robot
 from microasm.kernels.kernels import KERNELS, compile_kernel, sample_inputs
 from microasm.kernels.runner import assemble, to_bits
-from microasm.robots import load_robot
 from rtl import isa
 
 pytestmark = pytest.mark.slow
@@ -29,7 +29,7 @@ def _image_with_inputs(ck, values):
 
 
 def test_kernels_on_verilator_match_iss():
-    engines = pytest.importorskip("rtl.engines")
+    engines = pytest.importorskip("microasm.engines")
     images = []
     for rname in ("puma560", "stanford"):
         rb = load_robot(rname)

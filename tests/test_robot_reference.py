@@ -9,7 +9,7 @@ import pytest
 
 from golden import robot as gr
 from golden import robot_scalar as rs
-from microasm.robots import load_robot
+from golden.robots import load_robot
 
 ROBOTS = ["puma560", "stanford"]
 

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from microasm.robots import RobotError, builtin_robots, exact_cos_sin, load_robot, parse_robot
+from golden.robots import RobotError, builtin_robots, exact_cos_sin, load_robot, parse_robot
 
 PUMA_TABLE = [   # the table: a, d, alpha, m, COM, (Ixx, Iyy, Izz)
     (0, 0.67183, math.pi / 2, 0, (0, 0, 0), (0, 0.35, 0)),

@@ -85,7 +85,7 @@ def _clock(text):
 
 
 def _robot(spec):
-    from microasm.robots import RobotError, load_robot
+    from golden.robots import RobotError, load_robot
     try:
         return load_robot(spec)
     except RobotError as e:
@@ -100,7 +100,7 @@ def _kernel(name):
 
 
 def cmd_robots(args):
-    from microasm.robots import builtin_robots, load_robot
+    from golden.robots import builtin_robots, load_robot
     rows = []
     for name in builtin_robots():
         r = load_robot(name)

@@ -64,7 +64,7 @@ def expected_bits(ck, values: dict) -> dict:
 
 def run_compiled(ck, values: dict, engine="iss", image=None):
     """Run on an engine ('iss' or 'verilator'): (outputs name -> flat uint64 bits, RunResult)."""
-    from microasm.cmd_asm import run_image
+    from microasm.engines import run_image
     F = isa.FORMATS[ck.fmt]
     image = assemble(ck) if image is None else image
     data = list(image.data)

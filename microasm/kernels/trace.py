@@ -10,7 +10,7 @@ robot constants only.
 Simplification, applied as each node is created (see ``docs/kernels.md`` for the justification):
 
 * constant folding in float64 (the folded value is rounded once to the target format when it is
-  placed in data memory); sin/cos of constants use :func:`microasm.robots.exact_cos_sin`;
+  placed in data memory); sin/cos of constants use :func:`golden.robots.exact_cos_sin`;
 * ``x + 0 -> x``, ``x - 0 -> x``, ``0 - x -> -x``, ``x * 1 -> x``, ``x * -1 -> -x``, ``x * 0 -> 0``,
   ``0 / x -> 0``, ``x / 1 -> x``, ``x - x -> 0``, ``-(-x) -> x``, ``x * 2 -> x + x``, and division by a
   power of two becomes a multiplication (exact).  These are exact in IEEE arithmetic for finite,
@@ -31,7 +31,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from microasm.robots import exact_cos_sin
+from golden.robots import exact_cos_sin
 
 __all__ = ["Graph", "T", "TraceError", "float_to_bits", "bits_to_float", "evaluate_bits", "op_counts",
            "COUNT_CLASSES"]

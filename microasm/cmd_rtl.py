@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from . import isa
+from rtl import isa
 
 __all__ = ["register"]
 
@@ -34,9 +34,9 @@ def _depth(text):
 
 def _export(args):
     import rtl.sim.verilator as sim_verilator
-    from microasm.errors import UsageError
 
     from .engines import verilog_text
+    from .errors import UsageError
     if not args.name.isidentifier():
         raise UsageError(f"--name must be a Verilog identifier, not {args.name!r}")
     out = Path(args.output)
@@ -45,7 +45,7 @@ def _export(args):
     if args.name == "rap":      # the conversion is cached by the hash of the RTL sources
         text = verilog_text(args.format, args.ucode_depth, args.dmem_depth)
     else:
-        from .core import RAP
+        from rtl.core import RAP
         text = sim_verilator.to_verilog(RAP(args.format, ucode_depth=args.ucode_depth,
                                             dmem_depth=args.dmem_depth), name=args.name)
     if args.output == "-":

@@ -1,12 +1,12 @@
 """Test stimulus for the FPU units: seeded random operands mixed with the boundary patterns where
 floating-point hardware bugs live, and the golden-model reference for every engine function.
 
-Used by ``tests/test_fpu_*.py`` and ``benchmarks/bench_fpu.py``; not part of the hardware.
+Used by ``tests/test_fpu_*.py`` and ``benchmarks/bench_fpu.py``: golden-model side, not part of the hardware.
 """
 
 import numpy as np
 
-from .. import isa
+from rtl import isa
 
 __all__ = ["special_values", "operands", "reference", "nan_mask", "result_kind", "compare"]
 
