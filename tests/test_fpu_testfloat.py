@@ -1,4 +1,4 @@
-"""Every Berkeley TestFloat-3 file in shared/testfloat/ through the RTL units.
+"""Every Berkeley TestFloat-3 file in tests/testfloat/ through the RTL units.
 
 * verilator engine: every case of every file, bit-exact results and flags (a NaN matches any
   expected NaN: RAP returns the canonical NaN, SoftFloat's x86 NaNs differ);
@@ -18,10 +18,10 @@ from golden import stimulus
 from rtl import isa
 from rtl.fpu import engines
 
-from .conftest import testfloat_dir as _testfloat_dir
+from .conftest import tf_expected_names, tf_files, tf_folder
 
-TESTFLOAT = _testfloat_dir()       # <repo>/../shared/testfloat, or $RAP_TESTFLOAT
-FILES = sorted(TESTFLOAT.glob("*.txt.gz"))
+TESTFLOAT = tf_folder()        # tests/testfloat, or $RAP_TESTFLOAT
+FILES = tf_files()          # what the RTL units need; a missing file fails its test
 MODES = {"rnear_even": isa.RoundingMode.RNE, "rminMag": isa.RoundingMode.RTZ,
          "rmin": isa.RoundingMode.RDN, "rmax": isa.RoundingMode.RUP}
 
@@ -59,9 +59,11 @@ def check(function, rm, info, arr, engine):
 
 
 def test_files_present():
-    assert len(FILES) >= 70, f"expected the TestFloat files in {TESTFLOAT}"
-    for path in FILES:
-        assert parse_name(path)[0] in engines.FUNCTIONS, path.name
+    present = {p.name[:-len(".txt.gz")] for p in TESTFLOAT.glob("*.txt.gz")}
+    missing = tf_expected_names() - present
+    assert not missing, f"TestFloat files missing from {TESTFLOAT}: {sorted(missing)}"
+    for name in present:
+        assert parse_name(TESTFLOAT / f"{name}.txt.gz")[0] in engines.FUNCTIONS, name
 
 
 @pytest.mark.parametrize("path", FILES, ids=[p.name[:-len(".txt.gz")] for p in FILES])
@@ -93,12 +95,11 @@ def test_amaranth_sample(path):
 
 def test_microasm_vectors_cli_verilator(capsys):
     """``microasm vectors --engine verilator`` uses these engines (integration with microasm)."""
-    vectors = pytest.importorskip("microasm.vectors")
-    del vectors
     from microasm.cli import main
-    files = [str(TESTFLOAT / "f64_to_f32_rmin.txt.gz"), str(TESTFLOAT / "f32_sqrt_rmax.txt.gz"),
-             str(TESTFLOAT / "i32_to_f64_rnear_even.txt.gz")]
-    status = main(["vectors", *files, "--engine", "verilator"])
+    files = [TESTFLOAT / "f64_to_f32_rmin.txt.gz", TESTFLOAT / "f32_sqrt_rmax.txt.gz",
+             TESTFLOAT / "i32_to_f64_rnear_even.txt.gz"]
+    cases = sum(gzip.open(p).read().count(b"\n") for p in files)
+    status = main(["vectors", *map(str, files), "--engine", "verilator"])
     out = capsys.readouterr().out.strip().splitlines()
     assert status == 0
-    assert out[-1] == f"{768 + 600 + 372} passed, 0 failed"
+    assert out[-1] == f"{cases} passed, 0 failed"

@@ -1,13 +1,11 @@
 """Every TestFloat-3 file passes on the golden engine; ``microasm vectors`` command-line behaviour.
 
-The vector folder is ``<repo>/../shared/testfloat`` (or ``$RAP_TESTFLOAT``).  Cost: about 3 s for
+The vector folder is ``tests/testfloat`` (or ``$RAP_TESTFLOAT``).  Cost: about 3 s for
 all ~2 million IEEE-mode cases (vectorised engine), about 10 s for the fast-mode cross-check
 (scalar model as the expected side), under 1 s for the CLI tests."""
 
 import gzip
-import os
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,15 +13,16 @@ import pytest
 from microasm import cli, vectors
 from rtl.isa import BINARY32, RoundingMode
 
-TESTFLOAT = Path(os.environ.get("RAP_TESTFLOAT")
-                 or Path(__file__).resolve().parents[1].parent / "shared" / "testfloat")
-FILES = sorted(TESTFLOAT.glob("*.txt.gz")) if TESTFLOAT.is_dir() else []
+from .conftest import tf_files, tf_folder
+
+TESTFLOAT = tf_folder()        # tests/testfloat, or $RAP_TESTFLOAT
+FILES = tf_files()          # a missing file fails its test (never an empty parameter list)
 FINAL = re.compile(r"^(\d+) passed, (\d+) failed$")
 
 
 def test_testfloat_folder_present():
-    assert FILES, f"no TestFloat vectors in {TESTFLOAT} (set RAP_TESTFLOAT)"
-    assert len(FILES) >= 73
+    missing = [p.name for p in FILES if not p.is_file()]
+    assert not missing, f"TestFloat vectors missing from {TESTFLOAT}: {missing}"
 
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: p.name.split(".")[0])
@@ -286,7 +285,6 @@ def test_slow_parser_accepts_loose_spacing(tmp_path):
 
 def test_cordic_golden_engine_plumbing(tmp_path, capsys):
     """The golden engine reaches golden.cordic (accuracy itself is tested with the CORDIC unit)."""
-    pytest.importorskip("golden.cordic")
     import math
     import struct
 
