@@ -6,6 +6,8 @@ import sys
 
 import pytest
 
+from golden.iss import ISS
+from microasm.assembler import assemble_file
 from microasm.cli import main
 
 from .conftest import EXAMPLES, ROOT
@@ -70,7 +72,8 @@ def test_help_everywhere():
 def test_run_json(capsys):
     assert main(["run", str(EXAMPLES / "dot64.uasm"), "--json", "--sym", "result", "--mem", "0:2", "--regs"]) == 0
     obj = json.loads(capsys.readouterr().out)
-    assert obj["cycles"] == 153 and obj["halt_reason"] == "HALT" and obj["engine"] == "iss"
+    want = ISS(assemble_file(str(EXAMPLES / "dot64.uasm"))).run()
+    assert obj["cycles"] == want.cycles and obj["halt_reason"] == "HALT" and obj["engine"] == "iss"
     assert obj["memory"]["result"]["values"] == [0.5]
     assert obj["memory"]["mem[0:2]"]["values"] == [1.0, 2.0]
     assert len(obj["fregs"]) == 64

@@ -172,11 +172,9 @@ def test_amaranth_sim_specials_binary32():
 # --------------------------------------------------------------------------------------------
 
 def _verilator():
-    try:
-        from rtl.sim import verilator as V
-        V.verilator_bin()
-    except Exception as e:       # pragma: no cover - environment without Verilator
-        pytest.skip(f"Verilator unavailable: {e}")
+    # Verilator is a declared test dependency (PyPI): a missing or broken one fails, never skips
+    from rtl.sim import verilator as V
+    V.verilator_bin()
     return V
 
 

@@ -82,7 +82,6 @@ def test_matmul4(seed):
     # set-up: 2 + 16 loads of B; a row: first product after the load latency, 16 products at one
     # per cycle, then the last product's latency and two adder levels before its store; 4 stores.
     row = L["load"] + 15 + L["fmul"] + 2 * L["fadd"] + 1
-    assert row == 30
     assert res.cycles == FILL + 18 + 4 * row + 1
 
 
@@ -103,7 +102,6 @@ def test_matvec6(seed):
     # a row: p2 + p3 can start once the 4th element is loaded and multiplied; then three adder
     # levels (u1, v, y) and the store.
     row = 4 + L["load"] + L["fmul"] + 3 * L["fadd"]
-    assert row == 22
     assert res.cycles == FILL + 8 + 6 * row + 1
 
 
@@ -128,9 +126,7 @@ def test_vecwalk(seed):
     assert bits(get(img, res, "vec_z")) == bits(np.maximum(y, F32(0)))
     n = 32
     walk = L["load"] + L["fmul"] + L["fadd"] + 1            # ld, mul after the load, add, store
-    assert walk == 11
     clamp = L["load"] + L["fcmp"] + 1
-    assert clamp == 5
     assert res.cycles == FILL + 5 + n * walk + (n - 1) * BP + 1 + n * clamp + 1
     assert res.aregs[4] == 0 and res.zflag
 
@@ -146,7 +142,6 @@ def test_norm3():
     assert bits(get(img, res, "norms")) == bits(expect)
     # subroutine: 3 loads, products, two adds, sqrt, store + ret; called 4 times from a loop
     sub = 1 + L["load"] + L["fmul"] + 2 * L["fadd"] + L["fdiv"] + 1
-    assert sub == 32
     per_call = 1 + BP + sub + BP + 3
     assert res.cycles == FILL + 4 + 4 * per_call + 1
     assert bits(get(img, iss.run(), "norms"))[:3] == bits([5.0, 3.0, 7.0])

@@ -14,7 +14,7 @@ import hashlib
 import os
 from pathlib import Path
 
-import pytest
+import cocotb  # a declared test dependency: no fallback, missing = failure
 
 ROOT = Path(__file__).resolve().parent.parent
 UCODE_DEPTH = 256
@@ -175,14 +175,12 @@ def _assemble(text):
     return assemble_text(text, ucode_depth=UCODE_DEPTH, dmem_depth=DMEM_DEPTH)
 
 
-try:
-    import cocotb as _cocotb
-except ImportError:       # pragma: no cover - cocotb is a test dependency
-    _cocotb = None
+COCOTB_TESTS = []        # the hostif_* tests below, as cocotb should find and run them
 
 
 def _cocotb_test(fn):
-    return _cocotb.test()(fn) if _cocotb is not None and os.environ.get("RAP_IN_COCOTB") else fn
+    COCOTB_TESTS.append(fn.__name__)
+    return cocotb.test()(fn) if os.environ.get("RAP_IN_COCOTB") else fn
 
 
 @_cocotb_test
@@ -374,7 +372,6 @@ def _verilog():
 
 
 def test_hostif_cocotb():
-    pytest.importorskip("cocotb")
     from cocotb_tools.runner import get_runner
 
     from rtl.sim.verilator import LINT_WAIVERS, verilator_bin, verilator_root
@@ -404,5 +401,5 @@ def test_hostif_cocotb():
     from cocotb_tools.check_results import get_results
     total, failed = get_results(results)
     assert failed == 0, f"{failed} of {total} cocotb host-interface tests failed (see {results})"
-    assert total == 6
+    assert total == len(COCOTB_TESTS), f"cocotb ran {total} tests, the module defines {COCOTB_TESTS}"
 

@@ -29,7 +29,7 @@ def _image_with_inputs(ck, values):
 
 
 def test_kernels_on_verilator_match_iss():
-    engines = pytest.importorskip("microasm.engines")
+    from microasm import engines
     images = []
     for rname in ("puma560", "stanford"):
         rb = load_robot(rname)
@@ -37,10 +37,7 @@ def test_kernels_on_verilator_match_iss():
             ck = compile_kernel(name, rb)
             v = sample_inputs(name, rb, np.random.default_rng(3))
             images.append((f"{rname}/{name}", ck, _image_with_inputs(ck, v)))
-    try:
-        results = engines.run_batch([img for _, _, img in images])
-    except engines.EngineError as e:          # no Verilator on this machine
-        pytest.skip(str(e))
+    results = engines.run_batch([img for _, _, img in images])     # an engine error fails the test
     for (label, ck, img), res in zip(images, results):
         want = ISS(img).run()
         assert res.halt_reason == isa.HaltReason.HALT, label
