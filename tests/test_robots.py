@@ -150,3 +150,60 @@ def test_load_from_file_and_errors(tmp_path):
     with pytest.raises(RobotError) as exc:
         load_robot("puma")
     assert str(exc.value) == "unknown robot 'puma' (built-in: puma560, stanford; or give a .toml file)"
+
+
+# ------------------------------------------------------------------------------------------
+# Numbers that overflow the format a kernel is compiled in (issue 11, bug 7)
+# ------------------------------------------------------------------------------------------
+
+def _largest(fmt):
+    return float((2 - 2.0 ** -fmt.frac_bits) * 2.0 ** fmt.bias)
+
+
+@pytest.mark.parametrize("kwargs,where", [
+    (dict(replace=("mass = 1.0", "mass = 1e39")), "link 3: mass = 1e+39"),
+    (dict(link_extra="G = -5e38\n"), "link 3: G = -5e+38"),
+    (dict(replace=("[0, 0, 0.05]", "[0, 0, 4e38]")), "link 3: com[2] = 4e+38"),
+    (dict(top="gravity = [0, 0, -1e40]\n"), "gravity[2] = -1e+40"),
+])
+def test_numbers_overflowing_binary32_rejected(kwargs, where):
+    from golden.robots import check_format
+    from rtl.isa import BINARY32, BINARY64
+    robot = parse_robot(_text(**kwargs), "puma.toml")      # valid binary64 numbers: the file loads
+    check_format(robot, BINARY64)
+    with pytest.raises(RobotError) as exc:
+        check_format(robot, BINARY32)
+    assert str(exc.value) == f"puma.toml: {where} overflows binary32 (largest finite value {_largest(BINARY32):g})"
+
+
+def test_largest_finite_binary32_accepted():
+    from golden.robots import check_format
+    from rtl.isa import BINARY32
+    big = _largest(BINARY32)
+    check_format(parse_robot(_text(replace=("mass = 1.0", f"mass = {big!r}")), "puma.toml"), BINARY32)
+
+
+@pytest.mark.parametrize("argv", [
+    ["compile", "rnea", "--robot", "{bad}", "-o", "{tmp}/rnea.uasm"],
+    ["eval", "rnea", "--robot", "{bad}", "--inputs", "{tmp}/in.json", "--engine", "iss"],
+])
+def test_cli_overflowing_robot_one_line_status_2(tmp_path, capsys, argv):
+    import json
+
+    from microasm.cli import main
+    bad = tmp_path / "bad.toml"
+    bad.write_text(load_robot_text("puma560").replace("mass = 17.4", "mass = 1e39"))
+    n = load_robot("puma560").n
+    (tmp_path / "in.json").write_text(json.dumps({"q": [0.1] * n, "qd": [0.0] * n, "qdd": [0.0] * n}))
+    argv = [a.replace("{bad}", str(bad)).replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert f"{bad}: link 2: mass = 1e+39 overflows binary32" in lines[0]
+    assert not (tmp_path / "rnea.uasm").exists()
+
+
+def load_robot_text(name):
+    from importlib import resources
+    return resources.files("golden.robots").joinpath(f"{name}.toml").read_text()

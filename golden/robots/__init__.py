@@ -7,6 +7,7 @@ it applies, the link (``puma.toml: link 3: inertia is not symmetric positive sem
 The format is documented in ``docs/robots.md``.
 """
 
-from .model import Link, Robot, RobotError, builtin_robots, exact_cos_sin, load_robot, parse_robot
+from .model import Link, Robot, RobotError, builtin_robots, check_format, exact_cos_sin, load_robot, parse_robot
 
-__all__ = ["Link", "Robot", "RobotError", "builtin_robots", "exact_cos_sin", "load_robot", "parse_robot"]
+__all__ = ["Link", "Robot", "RobotError", "builtin_robots", "check_format", "exact_cos_sin", "load_robot",
+           "parse_robot"]

@@ -7,12 +7,13 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["Link", "Robot", "RobotError", "builtin_robots", "exact_cos_sin", "load_robot", "parse_robot"]
+__all__ = ["Link", "Robot", "RobotError", "builtin_robots", "check_format", "exact_cos_sin", "load_robot",
+           "parse_robot"]
 
 _BUILTINS = ("puma560", "stanford")
 
 
-class RobotError(Exception):
+class RobotError(ValueError):
     """An invalid or unreadable robot description; ``str()`` is one line naming the file (and link)."""
 
 
@@ -197,6 +198,34 @@ def parse_robot(text: str, file: str = "<robot>", source: str | None = None) -> 
         raise ctx.err("no links (expected one [[link]] table per link)")
     links = tuple(_parse_link(_Ctx(file, i + 1), d) for i, d in enumerate(links_data))
     return Robot(name=name, links=links, gravity=gravity, source=source or file, description=description)
+
+
+def _link_values(link):
+    """(TOML key, value) of every number of a link, as the kernels use them."""
+    yield from (("a", link.a), ("d", link.d), ("alpha", link.alpha), ("theta", link.theta),
+                ("mass", link.mass), ("Jm", link.Jm), ("G", link.G), ("B", link.B))
+    yield from ((f"com[{k}]", v) for k, v in enumerate(link.com))
+    yield from ((f"inertia[{i}][{j}]", v) for i, row in enumerate(link.inertia) for j, v in enumerate(row))
+    yield from ((f"Tc[{k}]", v) for k, v in enumerate(link.Tc))
+    yield from ((f"qlim[{k}]", v) for k, v in enumerate(link.qlim or ()))
+
+
+def check_format(robot: Robot, fmt) -> None:
+    """Raise :class:`RobotError` (one line naming the file, the link and the key) if a number of
+    ``robot`` overflows the floating-point format ``fmt`` (an ``rtl.isa.Format``: anything with
+    ``name``, ``exp_bits`` and ``frac_bits``), i.e. rounds to infinity in it.
+
+    The loader reads every number as a finite binary64 and cannot know the format a kernel will be
+    compiled in, so this check belongs to the compile step (``compile_kernel``), which knows it."""
+    emax = (1 << (fmt.exp_bits - 1)) - 1
+    largest = (2.0 - 2.0 ** -fmt.frac_bits) * 2.0 ** emax
+    overflow = (2.0 - 2.0 ** -(fmt.frac_bits + 1)) * 2.0 ** emax     # rounds to infinity from here
+    checks = [(f"{robot.source}: ", (f"gravity[{k}]", v)) for k, v in enumerate(robot.gravity)]
+    checks += [(f"{robot.source}: link {i}: ", kv)
+               for i, link in enumerate(robot.links, 1) for kv in _link_values(link)]
+    for where, (key, v) in checks:
+        if abs(v) >= overflow:
+            raise RobotError(f"{where}{key} = {v:g} overflows {fmt.name} (largest finite value {largest:g})")
 
 
 def _parse_link(ctx, d) -> Link:

@@ -421,10 +421,21 @@ def build_union(parts, robot) -> Graph:
 
 
 def compile_kernel(name, robot, fmt="binary32", optional=None, nregs=None):
+    """Compile kernel ``name`` for ``robot`` in format ``fmt``.  A robot number that overflows the
+    format (``golden.robots.check_format``), or a constant derived from them that does, raises
+    ``golden.robots.RobotError`` (one line naming the file, and the link and key where known)."""
+    from golden.robots import RobotError, check_format
     from rtl import isa
+    F = fmt if isinstance(fmt, isa.Format) else isa.FORMATS.get(fmt)
+    if F is not None:                   # an unknown format name is compile_graph's error to report
+        check_format(robot, F)
     g = build(name, robot, optional)
     header = (f"robot: {robot.name} ({robot.source})",)
-    return compile_graph(g, name=name, fmt=fmt, nregs=nregs or isa.NUM_FREGS, header=header)
+    try:
+        return compile_graph(g, name=name, fmt=fmt, nregs=nregs or isa.NUM_FREGS, header=header)
+    except FloatingPointError:
+        raise RobotError(f"{robot.source}: a constant the {name} kernel derives from the robot's numbers "
+                         f"overflows {F.name if F else fmt}") from None
 
 
 def sample_inputs(name, robot, rng, min_sigma=0.05):
