@@ -109,6 +109,55 @@ def _loc(infos, addr):
     return f"{i.line.file}:{i.line.lineno}" if i else f"address {addr}"
 
 
+def _stack_depth_errors(eff, entry, loop_end, lexical_ok, infos):
+    """Loop- and return-stack overflows on some path from the entry, following calls: the deepest
+    (loops active, calls active) at each microinstruction, merged over paths.  A call's
+    continuation keeps the caller's depths (a subroutine leaves its loops before it returns: a
+    ``ret`` inside a loop body is an error).  Loops whose lexical nesting alone is too deep are
+    reported by the caller; here only the ones a call makes too deep (``lexical_ok``).  Returns
+    {address: (field, message)}."""
+    n = len(eff)
+    depth = {}                      # addr -> (loops active, calls active, the last call on the way)
+    work = []
+
+    def reach(b, ld, cd, via):
+        old = depth.get(b, (-1, -1, None))
+        ld, cd = min(ld, isa.LOOP_DEPTH + 1), min(cd, isa.CALL_DEPTH + 1)     # recursion: stop there
+        if 0 <= b < n and (ld > old[0] or cd > old[1]):
+            depth[b] = (max(ld, old[0]), max(cd, old[1]), via if ld >= old[0] else old[2])
+            work.append(b)
+
+    reach(entry, 0, 0, None)
+    errors = {}                     # addr -> (field, text): the first overflow found at each
+    while work:
+        a = work.pop()
+        ld, cd, via = depth[a]
+        e = eff[a]
+        if e.seq == SeqOp.LOOP:
+            if ld >= isa.LOOP_DEPTH and a in lexical_ok and via is not None:
+                errors.setdefault(a, (None, f"loop stack overflow: {ld} loops are active when this loop starts "
+                                  f"(through the call at {_loc(infos, via)}); the loop stack holds {isa.LOOP_DEPTH}"))
+            reach(a + 1, ld + 1, cd, via)
+        elif e.seq == SeqOp.CALL:
+            if cd >= isa.CALL_DEPTH:
+                errors.setdefault(a, ("sq_op", f"return stack overflow: {cd} calls can be active when this call "
+                                      f"issues; the return stack holds {isa.CALL_DEPTH}"))
+            reach(e.target, ld, cd + 1, a)
+            reach(a + 1, ld, cd, via)
+        elif e.seq == SeqOp.BR:
+            reach(e.target, ld, cd, via)
+            if e.cond != Cond.ALWAYS:
+                reach(a + 1, ld, cd, via)
+        elif e.seq == SeqOp.NEXT:
+            if a in loop_end:                          # loop back, or leave the loop after its last pass
+                for s in loop_end[a]:
+                    reach(s, ld, cd, via)
+                reach(a + 1, max(ld - 1, 0), cd, via)
+            else:
+                reach(a + 1, ld, cd, via)
+    return errors
+
+
 def check_program(ucode, infos, fmt, entry, ucode_depth):
     """Return a list of Diagnostics (errors and warnings) for the program."""
     diags = []
@@ -190,6 +239,10 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
     loop_end = {}
     for _la, s, end in loops:
         loop_end.setdefault(end, []).append(s)
+    lexical_ok = {la for la, s, end in loops
+                  if sum(1 for _, s2, e2 in loops if s2 <= s and end <= e2) <= isa.LOOP_DEPTH}
+    for a, (fld, text) in _stack_depth_errors(eff, entry, loop_end, lexical_ok, infos).items():
+        report(a, fld, "error", text)
 
     def intra_succ(a):
         """Successors within a subroutine (a CALL continues after its return)."""

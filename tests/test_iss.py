@@ -90,7 +90,7 @@ def test_fcc_branch():
 def test_call_return_and_overflow():
     r = run(asm("call s\nhalt\ns: ret\n"))
     assert r.halt_reason == HaltReason.HALT and r.cycles == FILL + 1 + BP + 1 + BP + 1
-    r = run(asm("s: call s\n"))
+    r = run(asm("s: call s\n", check=False))        # the checker rejects it (return stack overflow)
     assert r.halt_reason == HaltReason.CALL_OVERFLOW
     assert r.cycles == FILL + isa.CALL_DEPTH * (1 + BP) + 1
     r = run(asm("ret\n"))
