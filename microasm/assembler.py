@@ -148,6 +148,7 @@ class Assembler:
         self.symbols = {}          # name -> Symbol
         self.sym_line = {}         # name -> (SrcLine, col)
         self.regs = {}             # alias -> ("f"|"a", n)
+        self.overflowed = set()    # sections whose memory overflowed (reported once)
         parsed = []                # (line, tokens)
         for line in lines:
             try:
@@ -212,17 +213,17 @@ class Assembler:
                             count = n
                         else:
                             count = self._count_values(rest)
-                        for k in range(count):
-                            self._claim(used["data"], loc["data"] + k, line, head.col, "data",
-                                        self.dmem_depth)
-                        items.append((d, line, rest, "data", loc["data"]))
+                        at = loc["data"]
                         loc["data"] += count
+                        if self._claim(used["data"], range(at, at + count), line, head.col, "data",
+                                       self.dmem_depth):
+                            items.append((d, line, rest, "data", at))
                     elif d == ".raw":
                         if section != "text":
                             raise _Err(head.col, ".raw belongs in the .text section")
-                        self._claim(used["text"], loc["text"], line, head.col, "text", self.ucode_depth)
-                        items.append(("raw", line, rest, "text", loc["text"]))
                         loc["text"] += 1
+                        if self._claim(used["text"], [loc["text"] - 1], line, head.col, "text", self.ucode_depth):
+                            items.append(("raw", line, rest, "text", loc["text"] - 1))
                     elif d == ".include":
                         raise _Err(head.col, ".include expects one quoted file name")
                     else:
@@ -230,9 +231,9 @@ class Assembler:
                 else:
                     if section != "text":
                         raise _Err(head.col, "microinstructions belong in the .text section")
-                    self._claim(used["text"], loc["text"], line, head.col, "text", self.ucode_depth)
-                    items.append(("instr", line, rest, "text", loc["text"]))
                     loc["text"] += 1
+                    if self._claim(used["text"], [loc["text"] - 1], line, head.col, "text", self.ucode_depth):
+                        items.append(("instr", line, rest, "text", loc["text"] - 1))
             except _Err as e:
                 self.error(line, e.col, e.text)
         if self.fmt_name is None:
@@ -279,7 +280,7 @@ class Assembler:
         if entry is not None:
             eline, etoks = entry
             try:
-                start, j = self._expr(etoks, 1)
+                _col, start, j = self._code_address(etoks, 1, "the .entry point")
                 self._expect_end(etoks, j)
                 if not 0 <= start < max(ucode_len, 1):
                     raise _Err(etoks[1].col, f".entry address {start} holds no microinstruction")
@@ -299,13 +300,21 @@ class Assembler:
         return img
 
     # -- pass-1 helpers -----------------------------------------------------------------------------------
-    def _claim(self, used, addr, line, col, section, limit):
-        if addr >= limit:
-            raise _Err(col, f"{section} address {addr} is beyond the {section} memory (depth {limit})")
-        if addr in used:
-            other = used[addr]
-            raise _Err(col, f"{section} address {addr} is already used by {other.file}:{other.lineno}")
-        used[addr] = line
+    def _claim(self, used, addrs, line, col, section, limit):
+        """Claim ``addrs`` of a section for ``line``; False (nothing to place) once the section has
+        overflowed: that is reported once, on the first line past the end, not on every later one."""
+        for addr in addrs:
+            if addr >= limit:
+                if section in self.overflowed:
+                    return False
+                self.overflowed.add(section)
+                raise _Err(col, f"{section} address {addr} is beyond the {section} memory (depth {limit}); "
+                           f"later lines past the end are not reported")
+            if addr in used:
+                other = used[addr]
+                raise _Err(col, f"{section} address {addr} is already used by {other.file}:{other.lineno}")
+            used[addr] = line
+        return True
 
     def _define(self, name, section, value, line, col):
         if name in self.symbols or name in self.regs:
@@ -374,7 +383,11 @@ class Assembler:
                 j += 1
             t = toks[j]
             if t.kind == "float" or (t.kind == "int" and not t.text.lower().startswith(("0x", "0b"))):
-                vals.append(literal_to_bits(t.text.replace("_", ""), self.fmt, neg))
+                bits = literal_to_bits(t.text.replace("_", ""), self.fmt, neg)
+                if (bits & ~self.fmt.sign_bit) >> self.fmt.frac_bits == (1 << self.fmt.exp_bits) - 1:
+                    raise _Err(t.col, f"{'-' if neg else ''}{t.text} overflows {self.fmt.name} (it would round "
+                               f"to {'-' if neg else ''}infinity; write {'-' if neg else ''}inf for that)")
+                vals.append(bits)
             elif t.kind == "int":
                 if neg:
                     raise _Err(t.col, "a hex bit pattern cannot be negated; set the sign bit")
@@ -597,9 +610,19 @@ class Assembler:
             return
         raise _Err(head.col, f"unknown operation '{head.text}'")
 
-    def _target(self, toks, j, cols):
+    def _code_address(self, toks, j, what):
+        """An expression naming a microcode address: a data label in it is an error."""
         col = toks[j].col
-        v, j = self._expr(toks, j)
+        v, k = self._expr(toks, j)
+        for t in toks[j:k]:
+            sym = self.symbols.get(t.text) if t.kind == "ident" else None
+            if sym is not None and sym.section == "data":
+                raise _Err(t.col, f"'{t.text}' is a data label (data address {sym.address}), not a microcode "
+                           f"address: it cannot be {what}")
+        return col, v, k
+
+    def _target(self, toks, j, cols):
+        col, v, j = self._code_address(toks, j, "a branch, call or loop target")
         if not 0 <= v < self.ucode_depth:
             raise _Err(col, f"target address {v} is outside microcode memory (0..{self.ucode_depth - 1})")
         cols["sq_target"] = col

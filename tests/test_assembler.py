@@ -131,3 +131,20 @@ def test_waw_warning():
 def test_depths_are_checked():
     with pytest.raises(SourceError, match="beyond the text memory"):
         assemble_text(".org 15\nnop\nhalt\n", ucode_depth=16)
+
+
+@pytest.mark.parametrize("section,depth_kw,body", [
+    ("data", "dmem_depth", ".data\nx: .space {fill}\n.float 1.0, 2.0\n.float 3.0\n.word 4\n.space 2\n.text\nhalt\n"),
+    ("text", "ucode_depth", "{code}halt\nnop\nnop\n.raw 0\n"),
+])
+def test_memory_overflow_reported_once(section, depth_kw, body):
+    """Issue 11, bug 9: after a section overflows its memory, later lines are not each reported."""
+    depth = 16
+    text = body.format(fill=depth - 1, code="nop\n" * (depth - 1))
+    with pytest.raises(SourceError) as exc:
+        assemble_text(text, "p.uasm", **{depth_kw: depth})
+    errs = [d for d in exc.value.diagnostics if d.severity == "error"]
+    assert len(errs) == 1, "\n".join(d.render() for d in errs)
+    assert f"{section} address {depth} is beyond the {section} memory (depth {depth})" in errs[0].text
+    first_past = {"data": 3, "text": depth + 1}[section]
+    assert errs[0].line == first_past
