@@ -7,7 +7,7 @@ Usage::
 
 Each file (gzip-compressed or plain text) holds one case a line, hexadecimal fields separated by
 single spaces: the operands, the expected result and the expected flags (the format of
-``shared/testfloat/README.md``).  The function and the rounding mode come from the file name
+``tests/testfloat/README.md``).  The function and the rounding mode come from the file name
 (``f32_mul_rnear_even.txt.gz``, ``f64_eq_signaling.txt.gz``, ``i32_to_f64_rmax.txt``,
 ``f32_to_f64.txt.gz``) unless ``--function``/``--rounding`` override them.
 

@@ -27,11 +27,11 @@ def tf_files() -> list[Path]:
 def tf_expected_names() -> set[str]:
     """The file stems TestFloat-3 gives for the RTL units' operations (rtl.fpu.engines.FUNCTIONS):
     four rounding-mode files for a rounded function, one for an exact one.  TestFloat-3 has no
-    min/max/sign-manipulation functions, so those are checked elsewhere."""
+    min/max/sign-manipulation or CORDIC functions, so those are checked elsewhere."""
     from rtl.fpu import engines
     names = set()
     for name, info in engines.FUNCTIONS.items():
-        if info.unit == "sign" or (info.unit == "compare" and not info.fcc):
+        if info.unit in ("sign", "cordic") or (info.unit == "compare" and not info.fcc):
             continue
         if info.rounds:
             names |= {f"{name}_r{mode}" for mode in engines.ROUNDING_NAMES}

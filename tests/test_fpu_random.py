@@ -24,7 +24,9 @@ N_IEEE = 20000
 N_FTZ = 10000
 N_DIV = 20000         # divide/sqrt are iterative (16-30 cycles a case)
 
-FUNCS = [name for name in engines.FUNCTIONS if not name.endswith(("minimum_number", "maximum_number"))]
+# the IEEE operations (the CORDIC unit's RTL-against-golden run is tests/test_cordic_rtl.py's)
+FUNCS = [name for name, info in engines.FUNCTIONS.items()
+         if info.unit != "cordic" and not name.endswith(("minimum_number", "maximum_number"))]
 
 
 def _source(name):

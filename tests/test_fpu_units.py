@@ -237,8 +237,9 @@ def test_verilator_lint(unit, fmt):
 
 def test_engine_interface_errors():
     ops = np.zeros((2, 2), dtype=np.uint64)
-    with pytest.raises(NotImplementedError, match="'f32_sin' is not an operation of the RTL FPU units"):
-        engines.run_verilator("f32_sin", isa.BINARY32, isa.RoundingMode.RNE, False, ops)
+    # TestFloat's fused multiply-add: no RAP unit computes it (CORDIC functions are engine functions)
+    with pytest.raises(NotImplementedError, match="'f32_mulAdd' is not an operation of the RTL FPU units"):
+        engines.run_verilator("f32_mulAdd", isa.BINARY32, isa.RoundingMode.RNE, False, ops)
     with pytest.raises(NotImplementedError, match="is a binary32 operation, not binary64"):
         engines.run_verilator("f32_add", isa.BINARY64, isa.RoundingMode.RNE, False, ops)
     with pytest.raises(ValueError, match="operands must have shape"):

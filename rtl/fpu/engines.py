@@ -17,7 +17,9 @@ their 32-bit two's-complement pattern — and a uint8 array (n,) of IEEE flags (
 
 Which unit and build runs a function: :data:`FUNCTIONS` maps it to (unit, build format, opcode).
 ``f32_to_f64``/``f64_to_f32``/``i32_to_f64``/``f64_to_i32`` run on the binary64 convert unit, all
-other ``f32_*``/``i32_to_f32`` on the binary32 units.  The verilator engine builds one executable per
+other ``f32_*``/``i32_to_f32`` on the binary32 units; ``fNN_sin``/``fNN_cos``/``fNN_atan2`` (operands
+y, x) on the CORDIC unit (``rtl.cordic.Cordic``).  :data:`UNITS` says how each unit is built and
+driven (its class, input and output ports).  The verilator engine builds one executable per
 (unit, format) with :func:`rtl.sim.verilator.stream_harness` (cached by content, also the Verilog
 text, keyed by the hash of the RTL sources) and streams all rows through it in one process run.
 """
@@ -31,8 +33,8 @@ import numpy as np
 
 from .. import isa
 
-__all__ = ["ENGINES", "FUNCTIONS", "FunctionInfo", "UnknownFunction", "function_info", "unit_class",
-           "run_verilator", "run_amaranth", "verilog_for", "executable_for", "ROUNDING_NAMES"]
+__all__ = ["ENGINES", "FUNCTIONS", "UNITS", "FunctionInfo", "UnitSpec", "UnknownFunction", "function_info",
+           "unit_class", "run_verilator", "run_amaranth", "verilog_for", "executable_for", "ROUNDING_NAMES"]
 
 
 class UnknownFunction(NotImplementedError):
@@ -43,7 +45,7 @@ class UnknownFunction(NotImplementedError):
 @dataclass(frozen=True)
 class FunctionInfo:
     name: str
-    unit: str          # "add", "mul", "divsqrt", "convert", "compare", "sign"
+    unit: str          # a key of UNITS: "add", "mul", "divsqrt", "convert", "compare", "sign", "cordic"
     build: str         # format of the unit build ("binary32"/"binary64")
     op: int            # opcode presented on i_op
     arity: int         # operands
@@ -75,6 +77,8 @@ def _make_functions():
             add(f"{short}_{tf}", "sign", fname, op, ar, rounds=False)
         add(f"{short}_to_i32", "convert", fname, isa.AOp.FTOI, 1)
         add(f"i32_to_{short}", "convert", fname, isa.AOp.ITOF, 1)
+        for tf, op, ar in (("sin", isa.XOp.SIN, 1), ("cos", isa.XOp.COS, 1), ("atan2", isa.XOp.ATAN2, 2)):
+            add(f"{short}_{tf}", "cordic", fname, op, ar, rounds=False)       # atan2: operands y, x
     add("f32_to_f64", "convert", "binary64", isa.AOp.FTOD, 1, rounds=False)
     add("f64_to_f32", "convert", "binary64", isa.AOp.DTOF, 1)
     return fns
@@ -123,33 +127,62 @@ def _resolve_rm(rm):
     return value
 
 
+@dataclass(frozen=True)
+class UnitSpec:
+    """How a unit is built and driven: its class, its input ports in the row order
+    (op, a, b, rm, ftz; ``rm`` absent where the unit does not round), its output ports (``None``
+    width: the format width), whether it needs the wrapper that adds a ``sync`` domain, and its
+    busy output (non-pipelined units)."""
+    module: str
+    cls: str
+    op_bits: int = 5
+    has_rm: bool = True
+    outputs: tuple = (("o_result", None), ("o_flags", 5))
+    wrap: bool = True
+    busy: str | None = None
+
+
+UNITS = {
+    "add": UnitSpec(".add", "FPAdd"),
+    "mul": UnitSpec(".mul", "FPMul"),
+    "divsqrt": UnitSpec(".divsqrt", "FPDivSqrt", busy="o_busy"),
+    "convert": UnitSpec(".convert", "FPConvert"),
+    "compare": UnitSpec(".compare", "FPCompare", outputs=(("o_result", None), ("o_flags", 5), ("o_fcc", 1))),
+    "sign": UnitSpec(".sign", "FPSign"),
+    # the same top level and ports as tests/test_cordic_rtl.py's harness, so the build is shared
+    "cordic": UnitSpec("..cordic", "Cordic", op_bits=3, has_rm=False, wrap=False,
+                       outputs=(("o_result", None), ("o_result2", None), ("o_flags", 5))),
+}
+
+
+def unit_spec(unit):
+    try:
+        return UNITS[unit]
+    except KeyError:
+        raise UnknownFunction(f"unknown unit {unit!r}") from None
+
+
 def unit_class(unit):
-    if unit == "add":
-        from .add import FPAdd
-        return FPAdd
-    if unit == "mul":
-        from .mul import FPMul
-        return FPMul
-    if unit == "divsqrt":
-        from .divsqrt import FPDivSqrt
-        return FPDivSqrt
-    if unit == "convert":
-        from .convert import FPConvert
-        return FPConvert
-    if unit == "compare":
-        from .compare import FPCompare
-        return FPCompare
-    if unit == "sign":
-        from .sign import FPSign
-        return FPSign
-    raise UnknownFunction(f"unknown unit {unit!r}")
+    import importlib
+    spec = unit_spec(unit)
+    return getattr(importlib.import_module(spec.module, __package__), spec.cls)
 
 
 def _ports(unit):
-    outs = [("o_result", 64), ("o_flags", 5)]
-    if unit == "compare":
-        outs.append(("o_fcc", 1))
-    return outs
+    return [(name, width) for name, width in unit_spec(unit).outputs]
+
+
+def _inputs(unit, fmt_name):
+    """Input ports and the row column each one takes (rows are op, a, b, rm, ftz)."""
+    spec, w = unit_spec(unit), isa.FORMATS[fmt_name].width
+    ports = [("i_op", spec.op_bits, 0), ("i_a", w, 1), ("i_b", w, 2)]
+    if spec.has_rm:
+        ports.append(("i_rm", 2, 3))
+    return ports + [("i_ftz", 1, 4)]
+
+
+def _top_name(unit):
+    return "cordic" if not unit_spec(unit).wrap else f"fpu_{unit}"
 
 
 # --------------------------------------------------------------------------------------------
@@ -163,7 +196,9 @@ def _source_hash():
     h = hashlib.sha256()
     import amaranth
     h.update(amaranth.__version__.encode())
-    for path in sorted(_SRC_DIR.glob("*.py")) + [_SRC_DIR.parent / "isa.py", _SRC_DIR.parent / "sim" / "verilator.py"]:
+    extra = [_SRC_DIR.parent / "isa.py", _SRC_DIR.parent / "sim" / "verilator.py", _SRC_DIR.parent / "cordic.py",
+             _SRC_DIR.parents[1] / "golden" / "cordic.py"]
+    for path in sorted(_SRC_DIR.glob("*.py")) + extra:
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()[:20]
 
@@ -173,6 +208,8 @@ def _wrapped(unit, fmt_name):
     from amaranth.lib import wiring
 
     cls = unit_class(unit)
+    if not unit_spec(unit).wrap:
+        return cls(fmt_name)
 
     # A component around the unit with the same ports that also guarantees a ``sync`` domain
     # (clk/rst ports) for the combinational FPSign, so every unit has the same harness interface.
@@ -197,15 +234,15 @@ def _wrapped(unit, fmt_name):
 
 
 def verilog_for(unit, fmt_name):
-    """Verilog text of ``unit`` (top module ``fpu_<unit>``) built for ``fmt_name``, cached by the
-    hash of the RTL sources."""
+    """Verilog text of ``unit`` (top module ``fpu_<unit>``, or ``cordic``) built for ``fmt_name``,
+    cached by the hash of the RTL sources."""
     from ..sim.verilator import cache_dir, to_verilog
     cdir = cache_dir().parent / "verilog"
     cdir.mkdir(parents=True, exist_ok=True)
     path = cdir / f"fpu_{unit}_{fmt_name}_{_source_hash()}.v"
     if path.exists():
         return path.read_text()
-    text = to_verilog(_wrapped(unit, fmt_name), name=f"fpu_{unit}")
+    text = to_verilog(_wrapped(unit, fmt_name), name=_top_name(unit))
     tmp = path.with_suffix(f".tmp{id(text)}")
     tmp.write_text(text)
     tmp.replace(path)
@@ -219,11 +256,11 @@ def executable_for(unit, fmt_name):
     from ..sim.verilator import build_executable, stream_harness
     key = (unit, fmt_name)
     if key not in _EXE:
-        top = f"fpu_{unit}"
+        top = _top_name(unit)
         fmt = isa.FORMATS[fmt_name]
-        inputs = [("i_op", 5), ("i_a", fmt.width), ("i_b", fmt.width), ("i_rm", 2), ("i_ftz", 1)]
-        outs = [(n, fmt.width if n == "o_result" else w) for n, w in _ports(unit)]
-        harness = stream_harness(top, inputs, outs, busy="o_busy" if unit == "divsqrt" else None)
+        inputs = [(name, width) for name, width, _col in _inputs(unit, fmt_name)]
+        outs = [(n, fmt.width if w is None else w) for n, w in _ports(unit)]
+        harness = stream_harness(top, inputs, outs, busy=unit_spec(unit).busy)
         _EXE[key] = build_executable(f"{top}_{fmt_name}", {f"{top}.v": verilog_for(unit, fmt_name)}, top, harness)
     return _EXE[key]
 
@@ -247,10 +284,9 @@ def _rows(info, rm, ftz, operands):
 
 
 def _finish(info, out):
-    flags = out[:, 1].astype(np.uint8)
-    if info.fcc:
-        return out[:, 2].astype(np.uint64), flags
-    return out[:, 0].astype(np.uint64), flags
+    names = [name for name, _ in _ports(info.unit)]
+    flags = out[:, names.index("o_flags")].astype(np.uint8)
+    return out[:, names.index("o_fcc" if info.fcc else "o_result")].astype(np.uint64), flags
 
 
 _HEX = np.frombuffer(b"0123456789abcdef", dtype=np.uint8)
@@ -314,8 +350,9 @@ def run_rows_verilator(unit, fmt_name, rows, jobs=None, chunk=1 << 20):
     n_out = len(_ports(unit))
     if n == 0:
         return np.zeros((0, n_out), dtype=np.uint64)
-    width = isa.FORMATS[fmt_name].width // 4
-    digits = (2, width, width, 1, 1)
+    cols = [col for _name, _width, col in _inputs(unit, fmt_name)]
+    rows = rows[:, cols]
+    digits = [-(-width // 4) for _name, width, _col in _inputs(unit, fmt_name)]
     exe = executable_for(unit, fmt_name)
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     if n < PARALLEL_MIN_ROWS:
@@ -351,21 +388,18 @@ def run_rows_amaranth(unit, fmt_name, rows):
     n = rows.shape[0]
     outs = _ports(unit)
     result = np.zeros((n, len(outs)), dtype=np.uint64)
-    has_busy = hasattr(dut, "o_busy")
+    busy = unit_spec(unit).busy
+    inputs = _inputs(unit, fmt_name)
     state = {"got": 0}
 
     async def bench(ctx):
         nxt = 0
         idle = 0
         while state["got"] < n and idle < 1000:
-            present = nxt < n and not (has_busy and ctx.get(dut.o_busy))
+            present = nxt < n and not (busy and ctx.get(getattr(dut, busy)))
             if present:
-                op, a, b, rm, ftz = (int(v) for v in rows[nxt])
-                ctx.set(dut.i_op, op)
-                ctx.set(dut.i_a, a)
-                ctx.set(dut.i_b, b)
-                ctx.set(dut.i_rm, rm)
-                ctx.set(dut.i_ftz, ftz)
+                for name, _width, col in inputs:
+                    ctx.set(getattr(dut, name), int(rows[nxt, col]))
                 ctx.set(dut.i_valid, 1)
                 nxt += 1
             else:
