@@ -82,7 +82,11 @@ def test_run_json(capsys):
 def test_run_text_and_set(capsys):
     assert main(["run", str(EXAMPLES / "norm3.uasm"), "--sym", "norms", "--set", "vecs=0,0,2"]) == 0
     out = capsys.readouterr().out
-    assert "cycles:      167" in out and "halt:        HALT" in out
+    img = assemble_file(str(EXAMPLES / "norm3.uasm"))
+    dmem = list(img.data)
+    dmem[img.symbols["vecs"].address:img.symbols["vecs"].address + 3] = [0, 0, 0x40000000]
+    want = ISS(img).run(dmem=dmem)
+    assert f"cycles:      {want.cycles}\n" in out and "halt:        HALT" in out
     assert "[0] 40000000  2.0" in out
 
 

@@ -43,7 +43,7 @@ def test_fast_mode_vectorised_matches_scalar_on_testfloat_operands(capsys):
     passed, failed = vectors.run_files([str(p) for p in FTZ_FILES], "golden", ftz=True)
     out = capsys.readouterr().out
     assert failed == 0, out
-    assert passed > 500_000
+    assert passed == sum(gzip.decompress(p.read_bytes()).count(b"\n") for p in FTZ_FILES)
 
 
 # ------------------------------------------------------------------------------------------
