@@ -3,13 +3,16 @@
 Every sub-command lives in its own module, listed in ``COMMAND_MODULES``; each module has a
 ``register(subparsers)`` function that adds its parser(s) and sets ``handler=fn`` where
 ``fn(args) -> int`` is the exit status.  Misuse raises :class:`UsageError` (one line, status 2),
-source errors raise :class:`SourceError` (``file:line:col: error:`` diagnostics, status 2).
+source errors raise :class:`SourceError` (``file:line:col: error:`` diagnostics, status 2), an
+engine that breaks down raises :class:`EngineError` (one line, status 1); the statuses are listed
+in :mod:`microasm.options`.
 """
 
 import argparse
 import importlib
 import sys
 
+from .engines import EngineError
 from .errors import SourceError, UsageError
 
 COMMAND_MODULES = (
@@ -26,16 +29,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser():
-    parser = _Parser(prog="microasm", description="RAP microassembler, simulators and kernel compiler")
+    from .options import EXIT_STATUS_HELP
+    parser = _Parser(prog="microasm", description="RAP microassembler, simulators and kernel compiler",
+                     epilog=EXIT_STATUS_HELP + ". 'microasm COMMAND --help' describes each command.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:   # a command module that has not landed yet
-            if not (name == exc.name or name.startswith(exc.name + ".")):
-                raise
-            continue
-        module.register(sub)
+    for name in COMMAND_MODULES:      # every module is part of the project: a missing one is an error
+        importlib.import_module(name).register(sub)
     return parser
 
 
@@ -53,6 +52,10 @@ def main(argv=None):
     except SourceError as exc:
         print(str(exc), file=sys.stderr)
         return 2
+    except EngineError as exc:         # the engine broke down (not the program's fault): one line
+        detail = " ".join(str(exc).split())
+        print(f"microasm: error: engine failure: {detail[-400:]}", file=sys.stderr)
+        return 1
     except BrokenPipeError:
         return 0
     except KeyboardInterrupt:

@@ -9,24 +9,23 @@ from pathlib import Path
 
 from rtl import isa
 
+from . import options
 from .assembler import assemble_file
 from .disasm import disassemble, disassemble_word
 from .engines import run_image
 from .errors import UsageError
-from .image import Image
-
-ENGINES = ("iss", "amaranth", "verilator")
-ROUNDING = {"rne": isa.RoundingMode.RNE, "rtz": isa.RoundingMode.RTZ, "rdn": isa.RoundingMode.RDN,
-            "rup": isa.RoundingMode.RUP}
+from .image import Image, read_hex_words
 
 
 def register(sub):
     p = sub.add_parser("asm", help="assemble a .uasm program",
                        description="Assemble FILE.uasm. Writes IMAGE.hex (microcode, $readmemh), IMAGE.data.hex "
-                                   "(initial data memory), a bundle (.json) and a listing (.lst) beside it unless "
-                                   "told otherwise. Nothing is written when there are errors (exit status 2).")
-    p.add_argument("file", metavar="FILE.uasm")
-    p.add_argument("-o", "--output", metavar="IMAGE.hex", help="microcode hex file (default: FILE.hex)")
+                                   "(initial data memory), a bundle IMAGE.json and a listing IMAGE.lst beside it "
+                                   "(IMAGE is the output name without its .hex: saxpy.v2.hex, saxpy.v2.json, ...) "
+                                   "unless told otherwise. Output folders must exist. Nothing is written when "
+                                   "there are errors (exit status 2).")
+    p.add_argument("file", metavar="FILE.uasm", help="the assembly source")
+    options.add_output(p, "IMAGE.hex", "microcode hex file (default: FILE.hex)", required=False)
     p.add_argument("--bundle", metavar="PATH", help="bundle path (default: IMAGE.json)")
     p.add_argument("--listing", metavar="PATH", help="listing path (default: IMAGE.lst)")
     p.add_argument("--data-hex", metavar="PATH", help="data-memory hex path (default: IMAGE.data.hex)")
@@ -37,56 +36,44 @@ def register(sub):
     p = sub.add_parser("disasm", help="disassemble a microcode image",
                        description="Print the assembly of IMAGE (a .hex microcode file or a .json bundle) on "
                                    "standard output; it assembles back to the identical image.")
-    p.add_argument("file", metavar="IMAGE")
-    p.add_argument("--format", choices=list(isa.FORMATS), default=None,
-                   help="number format of a .hex image (default binary32; bundles record it)")
+    p.add_argument("file", metavar="IMAGE", help="a .hex microcode file or a .json bundle")
+    options.add_format(p, default=None, help="number format of a .hex image (bundles record theirs)")
     p.set_defaults(handler=cmd_disasm)
 
     p = sub.add_parser("run", help="run a program to halt",
                        description="Run FILE (.uasm source, .json bundle or .hex microcode) on an engine and print "
-                                   "cycles to halt, halt reason, IEEE flags and the requested symbols and memory.")
-    p.add_argument("file", metavar="FILE")
-    p.add_argument("--engine", choices=ENGINES, default="iss", help="iss (default), amaranth or verilator")
-    p.add_argument("--json", action="store_true", help="print one JSON object (has a 'cycles' field)")
+                                   "cycles to halt, halt reason, IEEE flags and the requested symbols and memory. "
+                                   "A .hex image's data memory comes from the IMAGE.data.hex beside it (or "
+                                   "--data-hex). " + options.EXIT_STATUS_HELP + ".")
+    p.add_argument("file", metavar="FILE", help="a .uasm source, a .json bundle or a .hex microcode file")
+    options.add_engine(p, options.PROGRAM_ENGINES, "iss")
+    options.add_json(p, "print one JSON object (has a 'cycles' field)")
     p.add_argument("--sym", action="append", default=[], metavar="NAME", help="print a data symbol (repeatable)")
-    p.add_argument("--mem", action="append", default=[], metavar="START:LEN", help="print a memory range")
+    p.add_argument("--mem", action="append", default=[], metavar="START:LEN",
+                   help="print a data-memory range (repeatable)")
     p.add_argument("--regs", action="store_true", help="print the f- and address registers")
     p.add_argument("--set", action="append", default=[], metavar="NAME=V1,V2,...",
-                   help="write float values into a data symbol before the run")
-    p.add_argument("--rounding", choices=list(ROUNDING), default="rne", help="dynamic rounding mode (MODE CSR)")
-    p.add_argument("--ftz", action="store_true", help="fast mode: flush subnormals to zero")
-    p.add_argument("--cycle-limit", type=_nonneg, default=0, metavar="N", help="CYCLE_LIMIT CSR (0 = none)")
-    p.add_argument("--vcd", metavar="PATH", nargs="?", const="", default=None,
-                   help="write a waveform (amaranth/verilator engines; default location sim_out/)")
+                   help="write float values into a data symbol before the run (repeatable)")
+    p.add_argument("--data-hex", metavar="PATH",
+                   help="initial data memory of a .hex image (default: IMAGE.data.hex beside it, if present)")
+    options.add_rounding(p)
+    options.add_ftz(p)
+    options.add_cycle_limit(p)
+    options.add_vcd(p)
     _common_build(p)
     p.set_defaults(handler=cmd_run)
 
 
-def _nonneg(text):
-    try:
-        v = int(text, 0)
-    except ValueError:
-        raise UsageError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise UsageError(f"must not be negative: {text}")
-    return v
-
-
-def _depth(text):
-    v = _nonneg(text)
-    if v < 2 or v > 65536 or v & (v - 1):
-        raise UsageError(f"memory depth must be a power of two between 2 and 65536, not {text}")
-    return v
-
-
 def _common_build(p):
-    p.add_argument("--format", choices=list(isa.FORMATS), default=None, help="number format (default binary32)")
-    p.add_argument("--ucode-depth", type=_depth, default=isa.DEFAULT_UCODE_DEPTH, metavar="N")
-    p.add_argument("--dmem-depth", type=_depth, default=isa.DEFAULT_DMEM_DEPTH, metavar="N")
+    options.add_format(p, default=None, help="number format of a .uasm source or .hex image (bundles record "
+                                             "theirs)")
+    options.add_depths(p, note="; for .uasm and .hex files (bundles record theirs)")
 
 
 def _assemble(path, args):
     p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"cannot read {path}: it is a directory")
     if not p.is_file():
         raise UsageError(f"cannot read {path}: no such file")
     try:
@@ -129,10 +116,10 @@ def _write_all(files):
     """Write every (path, text) or nothing: temporary files first, then renames."""
     tmps = []
     try:
+        for path, _ in files:
+            options.output_path(path)
         for path, text in files:
             path = Path(path)
-            if path.parent and not path.parent.exists():
-                raise UsageError(f"cannot write {path}: directory {path.parent} does not exist")
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
             tmps.append((tmp, path))
             with os.fdopen(fd, "w") as f:
@@ -151,48 +138,102 @@ def _write_all(files):
                 pass
 
 
+def image_stem(out):
+    """IMAGE of an output name: the name without a final ``.hex`` (``saxpy.v2.hex`` -> ``saxpy.v2``)."""
+    out = Path(out)
+    return out.with_name(out.name[:-len(".hex")]) if out.name.endswith(".hex") and out.name != ".hex" else out
+
+
+def _sibling(stem, suffix):
+    return stem.with_name(stem.name + suffix)
+
+
 def cmd_asm(args):
     image = _assemble(args.file, args)
     out = Path(args.output) if args.output else Path(args.file).with_suffix(".hex")
-    stem = out.with_suffix("") if out.suffix == ".hex" else out
+    stem = image_stem(out)
     files = [(out, image.ucode_hex())]
     if not args.no_extra:
-        files.append((Path(args.data_hex) if args.data_hex else stem.with_name(stem.name + ".data.hex"),
-                      image.data_hex()))
-        files.append((Path(args.bundle) if args.bundle else stem.with_suffix(".json"),
+        files.append((Path(args.data_hex) if args.data_hex else _sibling(stem, ".data.hex"), image.data_hex()))
+        files.append((Path(args.bundle) if args.bundle else _sibling(stem, ".json"),
                       json.dumps(image.to_json(), indent=1) + "\n"))
-        files.append((Path(args.listing) if args.listing else stem.with_suffix(".lst"), listing(image)))
-    if len({str(p) for p, _ in files}) != len(files) or any(Path(p).resolve() == Path(args.file).resolve()
-                                                              for p, _ in files):
+        files.append((Path(args.listing) if args.listing else _sibling(stem, ".lst"), listing(image)))
+    resolved = [Path(p).resolve() for p, _ in files]
+    if len(set(resolved)) != len(files) or Path(args.file).resolve() in resolved:
         raise UsageError("output paths must differ from each other and from the source")
     _write_all(files)
     return 0
 
 
-def load_image(path, args):
-    """A .uasm source, a .json bundle or a .hex microcode file."""
-    p = Path(path)
-    if not p.is_file():
-        raise UsageError(f"cannot read {path}: no such file")
-    if p.suffix == ".json":
+def _read_text(path):
+    try:
+        return Path(path).read_text()
+    except IsADirectoryError:
+        raise UsageError(f"cannot read {path}: it is a directory") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"cannot read {path}: not a text file") from None
+    except OSError as e:
+        raise UsageError(f"cannot read {path}: {e.strerror}") from None
+
+
+def _load_bundle(path):
+    from .image import BundleError
+    text = _read_text(path)
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise UsageError(f"{path}:{e.lineno}:{e.colno}: error: invalid JSON: {e.msg}") from None
+    except RecursionError:
+        raise UsageError(f"{path}: error: invalid JSON: nested too deeply") from None
+    try:
+        return Image.from_json(obj)
+    except BundleError as e:
+        raise UsageError(f"{path}: not a valid RAP bundle: {e}") from None
+
+
+def _load_hex(p, args):
+    fmt = getattr(args, "format", None) or "binary32"
+    try:
+        img = Image.from_ucode_hex(_read_text(p), fmt=fmt, where=str(p))
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if hasattr(args, "ucode_depth"):
+        img.ucode_depth, img.dmem_depth = args.ucode_depth, args.dmem_depth
+    if len(img.ucode) > img.ucode_depth:
+        raise UsageError(f"{p}: {len(img.ucode)} words do not fit in microcode memory ({img.ucode_depth} words)")
+    data = getattr(args, "data_hex", None)
+    if data is None and getattr(args, "command", None) == "run":
+        sibling = _sibling(image_stem(p), ".data.hex")
+        if sibling.is_file():
+            data = sibling
+        else:
+            print(f"microasm: warning: {p}: no {sibling.name} beside it, data memory starts zeroed "
+                  "(give --data-hex PATH, or run the .json bundle)", file=sys.stderr)
+    if data is not None:
         try:
-            return Image.read_bundle(p)
-        except (ValueError, KeyError, TypeError) as e:
-            raise UsageError(f"{path}: not a valid RAP bundle ({e})") from None
-        except OSError as e:
-            raise UsageError(f"cannot read {path}: {e.strerror}") from None
-    if p.suffix == ".hex":
-        try:
-            img = Image.from_ucode_hex(p.read_text(), fmt=getattr(args, "format", None) or "binary32", where=str(p))
+            img.data = read_hex_words(_read_text(data), img.fmt.width, str(data), f"{fmt} data word")
         except ValueError as e:
             raise UsageError(str(e)) from None
-        except (OSError, UnicodeDecodeError):
-            raise UsageError(f"cannot read {path}: not a text file") from None
-        if hasattr(args, "ucode_depth"):
-            img.ucode_depth, img.dmem_depth = args.ucode_depth, args.dmem_depth
-        if len(img.ucode) > img.ucode_depth:
-            raise UsageError(f"{path}: {len(img.ucode)} words do not fit in microcode memory ({img.ucode_depth})")
-        return img
+        if len(img.data) > img.dmem_depth:
+            raise UsageError(f"{data}: {len(img.data)} words do not fit in data memory ({img.dmem_depth} words)")
+        if not getattr(args, "data_hex", None):
+            print(f"microasm: {p}: data memory from {data}", file=sys.stderr)
+    return img
+
+
+def load_image(path, args):
+    """A .uasm source, a .json bundle or a .hex microcode file (with its .data.hex for ``run``)."""
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"cannot read {path}: it is a directory")
+    if not p.is_file():
+        raise UsageError(f"cannot read {path}: no such file")
+    if getattr(args, "data_hex", None) and p.suffix != ".hex" and getattr(args, "command", None) == "run":
+        raise UsageError(f"--data-hex is for .hex images; {path} carries its own data")
+    if p.suffix == ".json":
+        return _load_bundle(p)
+    if p.suffix == ".hex":
+        return _load_hex(p, args)
     return _assemble(p, args)
 
 
@@ -280,26 +321,47 @@ def cmd_run(args):
                 Path("sim_out").mkdir()
             else:
                 raise UsageError(f"cannot write {vcd}: directory {Path(vcd).parent} does not exist")
-    res = run_image(image, args.engine, rounding=ROUNDING[args.rounding], ftz=args.ftz,
+    res = run_image(image, args.engine, rounding=options.ROUNDING[args.rounding], ftz=args.ftz,
                     cycle_limit=args.cycle_limit, vcd=vcd)
+    if args.json:
+        print(json.dumps(_run_json(args, image, res, ranges, vcd), indent=1))
+    else:
+        _print_run(args, image, res, ranges, vcd)
+    return _halt_status(res)
+
+
+def _halt_status(res):
+    """EXIT_OK for a HALT; for any other halt reason say so on stderr and return EXIT_FAULT."""
+    if res.halt_reason == isa.HaltReason.HALT:
+        return options.EXIT_OK
+    sys.stdout.flush()
+    print(f"microasm: the program stopped with {res.halt_reason.name} at pc {res.halt_pc}, not at a HALT "
+          f"(exit status {options.EXIT_FAULT})", file=sys.stderr)
+    return options.EXIT_FAULT
+
+
+def _run_json(args, image, res, ranges, vcd):
     fmt = image.fmt
     digits = fmt.width // 4
-    if args.json:
-        obj = {
-            "engine": args.engine, "format": fmt.name, "cycles": res.cycles,
-            "halt_reason": res.halt_reason.name, "halt_pc": res.halt_pc,
-            "flags": res.flags, "flag_names": flag_names(res.flags),
-            "memory": {name: {"address": a, "bits": [f"{v:0{digits}x}" for v in res.dmem[a:a + n]],
-                              "values": [_json_float(v, fmt) for v in res.dmem[a:a + n]]}
-                       for name, a, n in ranges},
-        }
-        if args.regs:
-            obj["fregs"] = [f"{v:0{digits}x}" for v in res.fregs]
-            obj["aregs"] = list(res.aregs)
-        if vcd:
-            obj["vcd"] = vcd
-        print(json.dumps(obj, indent=1))
-        return 0
+    obj = {
+        "engine": args.engine, "format": fmt.name, "cycles": res.cycles,
+        "halt_reason": res.halt_reason.name, "halt_pc": res.halt_pc,
+        "flags": res.flags, "flag_names": flag_names(res.flags),
+        "memory": {name: {"address": a, "bits": [f"{v:0{digits}x}" for v in res.dmem[a:a + n]],
+                          "values": [_json_float(v, fmt) for v in res.dmem[a:a + n]]}
+                   for name, a, n in ranges},
+    }
+    if args.regs:
+        obj["fregs"] = [f"{v:0{digits}x}" for v in res.fregs]
+        obj["aregs"] = list(res.aregs)
+    if vcd:
+        obj["vcd"] = vcd
+    return obj
+
+
+def _print_run(args, image, res, ranges, vcd):
+    fmt = image.fmt
+    digits = fmt.width // 4
     print(f"engine:      {args.engine}")
     print(f"cycles:      {res.cycles}")
     print(f"halt:        {res.halt_reason.name} at {res.halt_pc}")
@@ -315,7 +377,6 @@ def cmd_run(args):
         print("  " + " ".join(f"ar{k}={v}" for k, v in enumerate(res.aregs)))
     if vcd:
         print(f"waveform:    {vcd}")
-    return 0
 
 
 def _json_float(bits, fmt):

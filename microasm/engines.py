@@ -24,7 +24,7 @@ from rtl import isa
 from rtl.isa import CSR, HaltReason, RoundingMode
 
 __all__ = ["run", "run_batch", "run_batch_amaranth", "ENGINES", "EngineError", "HarnessJob",
-           "verilator_executable", "verilog_text", "sim_top", "DEFAULT_MAX_CYCLES"]
+           "NoHaltError", "verilator_executable", "verilog_text", "sim_top", "DEFAULT_MAX_CYCLES"]
 
 ENGINES = ("amaranth", "verilator")
 DEFAULT_MAX_CYCLES = 10_000_000
@@ -38,6 +38,10 @@ DEBUG_BASE = isa.HOST_REGION["debug"][0]
 
 class EngineError(RuntimeError):
     pass
+
+
+class NoHaltError(EngineError):
+    """The program did not halt within ``max_cycles`` (a simulator guard, not the CYCLE_LIMIT CSR)."""
 
 
 def _check_image(image):
@@ -89,17 +93,27 @@ def run(image, engine="amaranth", *, rounding=RoundingMode.RNE, ftz=False, cycle
 # Amaranth simulator
 # --------------------------------------------------------------------------------------------
 
-def run_image(image, engine, *, rounding, ftz, cycle_limit, vcd=None):
+def run_image(image, engine, *, rounding, ftz, cycle_limit, vcd=None, max_cycles=DEFAULT_MAX_CYCLES):
     """Run ``image`` on any engine: ``iss`` (:func:`golden.iss.run`) or one of :data:`ENGINES`.
-    A program that runs past the ISS's cycle budget is a :class:`UsageError` naming --cycle-limit."""
+    A cycle limit that does not fit the 32-bit CSR, or a program that runs past ``max_cycles``,
+    is a :class:`UsageError` with the same message on every engine."""
     from .errors import UsageError
-    if engine == "iss":
-        from golden.iss import run as run_iss
-        try:
-            return run_iss(image, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit)
-        except RuntimeError as e:
-            raise UsageError(f"{e}; use --cycle-limit") from None
-    return run(image, engine=engine, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, vcd=vcd)
+    if not 0 <= cycle_limit < 1 << 32:
+        raise UsageError(f"the cycle limit {cycle_limit} does not fit in the 32-bit CYCLE_LIMIT CSR")
+    try:
+        if engine == "iss":
+            from golden.iss import run as run_iss
+            try:
+                return run_iss(image, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, max_cycles=max_cycles)
+            except RuntimeError as exc:
+                if "no halt" not in str(exc):
+                    raise
+                raise NoHaltError(str(exc)) from None
+        return run(image, engine=engine, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, vcd=vcd,
+                   max_cycles=max_cycles)
+    except NoHaltError:
+        raise UsageError(f"the program did not halt within {max_cycles} cycles on the {engine} engine "
+                         "(use --cycle-limit N to stop it earlier)") from None
 
 
 def gtkw_traces(dut):
@@ -230,7 +244,7 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
 
         for k in idx:
             if outs.get(k) is None:
-                raise EngineError(f"amaranth engine: no halt within {max_cycles} cycles")
+                raise NoHaltError(f"amaranth engine: no halt within {max_cycles} cycles")
             csr, regs, misc, mem = outs[k]
             cycles, status, halt_pc, flags = csr
             results[k] = _result(cycles, status, halt_pc, flags, join(regs), misc[:8], misc[8:16], misc[16],
@@ -421,7 +435,7 @@ def run_batch(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None):
             if pos >= len(lines):
                 raise EngineError("verilator harness: output ended early")
             if lines[pos] == "T":
-                raise EngineError(f"verilator engine: no halt within {max_cycles} cycles")
+                raise NoHaltError(f"verilator engine: no halt within {max_cycles} cycles")
             results[k] = _parse(lines[pos:pos + 4], jobs[k].image)
             pos += 4
         if stats is not None:

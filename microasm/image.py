@@ -1,12 +1,18 @@
-"""A assembled RAP program: microcode, initial data memory and symbols, and its file forms.
+"""An assembled RAP program: microcode, initial data memory and symbols, and its file forms.
 
 Files:
 - ``IMAGE.hex``: microcode for ``$readmemh``, one word per line, ``isa.HEX_DIGITS`` hex digits.
 - ``IMAGE.data.hex``: initial data memory for ``$readmemh``, one format-width word per line.
 - bundle ``IMAGE.json``: everything (format, depths, microcode, data, symbols, source map).
+
+Every form is validated when it is read (:func:`Image.from_json` raises :class:`BundleError`,
+:func:`read_hex_words` ``ValueError``, one line each): words wider than their field, memories
+that overflow, an entry point outside microcode memory, depths that are not powers of two and
+malformed fields are refused, never truncated or passed on to an engine.
 """
 
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,22 +72,9 @@ class Image:
         }
 
     @classmethod
-    def from_json(cls, obj: dict) -> "Image":
-        if obj.get("rap_bundle") != BUNDLE_VERSION:
-            raise ValueError("not a RAP bundle (missing or unknown 'rap_bundle' version)")
-        if obj.get("word_bits") != isa.WORD_BITS:
-            raise ValueError(f"bundle was built for {obj.get('word_bits')}-bit microinstructions, "
-                             f"this ISA has {isa.WORD_BITS}")
-        return cls(
-            format=obj["format"],
-            ucode=[int(w, 16) for w in obj["ucode"]],
-            data=[int(w, 16) for w in obj["data"]],
-            symbols={n: Symbol(n, s["section"], s["address"], s["size"]) for n, s in obj["symbols"].items()},
-            ucode_depth=obj["ucode_depth"],
-            dmem_depth=obj["dmem_depth"],
-            source_map={int(k): v for k, v in obj.get("source_map", {}).items()},
-            entry=obj.get("entry", 0),
-        )
+    def from_json(cls, obj) -> "Image":
+        """The image of a bundle object; :class:`BundleError` (one line) for anything malformed."""
+        return _image_from_bundle(cls, obj)
 
     def write_bundle(self, path):
         Path(path).write_text(json.dumps(self.to_json(), indent=1) + "\n")
@@ -92,18 +85,149 @@ class Image:
 
     @classmethod
     def from_ucode_hex(cls, text: str, fmt="binary32", where="<hex>") -> "Image":
-        words = []
-        for n, line in enumerate(text.splitlines(), 1):
-            line = line.split("//")[0].strip()
-            if not line:
-                continue
-            if line.startswith("@"):
-                raise ValueError(f"{where}:{n}: address records ('@') are not supported")
-            try:
-                w = int(line, 16)
-            except ValueError:
-                raise ValueError(f"{where}:{n}: not a hex word: {line[:40]!r}") from None
-            if w >> isa.WORD_BITS:
-                raise ValueError(f"{where}:{n}: word wider than {isa.WORD_BITS} bits")
-            words.append(w)
-        return cls(format=fmt, ucode=words)
+        """An image of the microcode words of a ``$readmemh`` file (``ValueError``: one line)."""
+        return cls(format=fmt, ucode=read_hex_words(text, isa.WORD_BITS, where, "microinstruction"))
+
+
+# --------------------------------------------------------------------------------------------
+# Validation: every file form is checked before it becomes an Image, so every engine sees the same
+# well-formed program and a malformed file is one line, never a traceback or a silent truncation.
+# --------------------------------------------------------------------------------------------
+
+DEPTH_RULE = "a power of two from 2 to 65536"
+_HEX_WORD = re.compile(r"[0-9A-Fa-f]+")
+SECTIONS = ("text", "data", "const")
+
+
+class BundleError(ValueError):
+    """A malformed bundle (one-line message naming the field)."""
+
+
+def depth_problem(value):
+    """None for a valid memory depth, else the one message every command prints."""
+    if not isinstance(value, int) or isinstance(value, bool):
+        return f"memory depth must be an integer, {DEPTH_RULE}, not {value!r}"
+    if not 2 <= value <= 65536 or value & (value - 1):
+        return f"memory depth must be {DEPTH_RULE}, not {value}"
+    return None
+
+
+def read_hex_words(text, bits, where, what="word"):
+    """The words of a ``$readmemh`` file (one hex word a line, ``//`` comments), each at most
+    ``bits`` wide; ``ValueError`` ``where:line: ...`` otherwise."""
+    words = []
+    for n, line in enumerate(text.splitlines(), 1):
+        line = line.split("//")[0].strip()
+        if not line:
+            continue
+        if line.startswith("@"):
+            raise ValueError(f"{where}:{n}: address records ('@') are not supported")
+        if not _HEX_WORD.fullmatch(line):
+            raise ValueError(f"{where}:{n}: not a hex word: {line[:40]!r}")
+        w = int(line, 16)
+        if w >> bits:
+            raise ValueError(f"{where}:{n}: {what} {line[:48]} is wider than {bits} bits")
+        words.append(w)
+    return words
+
+
+def _int(value, what):
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise BundleError(f"{what}: expected an integer, not {_show(value)}")
+    return value
+
+
+def _show(value):
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _field(obj, key, kind):
+    if key not in obj:
+        raise BundleError(f"missing field '{key}'")
+    value = obj[key]
+    if not isinstance(value, kind):
+        raise BundleError(f"{key}: expected a JSON {_KIND_NAME[kind]}, not {_show(value)}")
+    return value
+
+
+_KIND_NAME = {list: "array", dict: "object", str: "string"}
+_JSON_NAME = {list: "an array", str: "a string", int: "a number", float: "a number", bool: "a boolean",
+              type(None): "null"}
+
+
+def _words(items, bits, key, depth, memory):
+    if len(items) > depth:
+        raise BundleError(f"{key}: {len(items)} words do not fit in {memory} ({depth} words)")
+    out = []
+    for k, item in enumerate(items):
+        if not isinstance(item, str) or not _HEX_WORD.fullmatch(item):
+            raise BundleError(f"{key}[{k}]: expected a hex string, not {_show(item)}")
+        w = int(item, 16)
+        if w >> bits:
+            raise BundleError(f"{key}[{k}]: word {_show(item)} is wider than {bits} bits")
+        out.append(w)
+    return out
+
+
+def _symbols(obj, ucode_depth, dmem_depth):
+    out = {}
+    for name, s in _field(obj, "symbols", dict).items():
+        where = f"symbols.{name}"
+        if not isinstance(s, dict):
+            raise BundleError(f"{where}: expected a JSON object, not {_show(s)}")
+        section = s.get("section")
+        if section not in SECTIONS:
+            raise BundleError(f"{where}: section must be one of {', '.join(SECTIONS)}, not {_show(section)}")
+        address = _int(s.get("address"), f"{where}.address")
+        size = _int(s.get("size", 1), f"{where}.size")
+        if size < 0:
+            raise BundleError(f"{where}.size: must not be negative, not {size}")
+        if section == "data" and not (0 <= address and address + size <= dmem_depth):
+            raise BundleError(f"{where}: words {address}..{address + size - 1} are outside data memory "
+                              f"(0..{dmem_depth - 1})")
+        if section == "text" and not 0 <= address <= ucode_depth:
+            raise BundleError(f"{where}: address {address} is outside microcode memory (0..{ucode_depth - 1})")
+        out[name] = Symbol(name, section, address, size)
+    return out
+
+
+def _source_map(obj):
+    raw = obj.get("source_map", {})
+    if not isinstance(raw, dict):
+        raise BundleError(f"source_map: expected a JSON object, not {_show(raw)}")
+    out = {}
+    for k, v in raw.items():
+        if not k.isdigit() or not isinstance(v, str):
+            raise BundleError(f"source_map: expected address -> \"file:line\", not {_show(k)}: {_show(v)}")
+        out[int(k)] = v
+    return out
+
+
+def _image_from_bundle(cls, obj):
+    if not isinstance(obj, dict):
+        raise BundleError(f"expected a JSON object, found {_JSON_NAME.get(type(obj), 'a value')}")
+    if obj.get("rap_bundle") != BUNDLE_VERSION:
+        raise BundleError("not a RAP bundle (missing or unknown 'rap_bundle' version)")
+    if obj.get("word_bits") != isa.WORD_BITS:
+        raise BundleError(f"bundle was built for {_show(obj.get('word_bits'))}-bit microinstructions, "
+                          f"this ISA has {isa.WORD_BITS}")
+    fmt = obj.get("format")
+    if not isinstance(fmt, str) or fmt not in isa.FORMATS:
+        raise BundleError(f"format: unknown number format {_show(fmt)} (expected {' or '.join(isa.FORMATS)})")
+    depths = {}
+    for key in ("ucode_depth", "dmem_depth"):
+        if key not in obj:
+            raise BundleError(f"missing field '{key}'")
+        problem = depth_problem(obj[key])
+        if problem:
+            raise BundleError(f"{key}: {problem}")
+        depths[key] = obj[key]
+    ud, dd = depths["ucode_depth"], depths["dmem_depth"]
+    ucode = _words(_field(obj, "ucode", list), isa.WORD_BITS, "ucode", ud, "microcode memory")
+    data = _words(_field(obj, "data", list), isa.FORMATS[fmt].width, "data", dd, "data memory")
+    entry = _int(obj.get("entry", 0), "entry")
+    if not 0 <= entry < ud:
+        raise BundleError(f"entry: {entry} is outside microcode memory (0..{ud - 1})")
+    return cls(format=fmt, ucode=ucode, data=data, symbols=_symbols(obj, ud, dd), ucode_depth=ud,
+               dmem_depth=dd, source_map=_source_map(obj), entry=entry)

@@ -3,13 +3,15 @@
 Usage::
 
     microasm vectors FILE... [--engine golden|amaranth|verilator] [--ftz] [--function F]
-                             [--rounding near_even|minMag|min|max] [--max-ulp N]
+                             [--rounding rne|rtz|rdn|rup] [--max-ulp N]
 
 Each file (gzip-compressed or plain text) holds one case a line, hexadecimal fields separated by
 single spaces: the operands, the expected result and the expected flags (the format of
 ``shared/testfloat/README.md``).  The function and the rounding mode come from the file name
 (``f32_mul_rnear_even.txt.gz``, ``f64_eq_signaling.txt.gz``, ``i32_to_f64_rmax.txt``,
-``f32_to_f64.txt.gz``) unless ``--function``/``--rounding`` override them.
+``f32_to_f64.txt.gz``) unless ``--function``/``--rounding`` override them.  Rounding modes are
+spelled as everywhere in ``microasm`` (``rne``, ``rtz``, ``rdn``, ``rup``); TestFloat's names
+(``near_even``, ``minMag``, ``min``, ``max``, as in the file names) are accepted as aliases.
 
 Checking: results must be bit-identical and the five flags must match, except that a NaN result
 matches any expected NaN (RAP returns the canonical NaN; TestFloat's SoftFloat uses x86 NaNs).
@@ -59,17 +61,12 @@ import numpy as np
 
 from rtl.isa import BINARY32, BINARY64, FORMATS, Format, RoundingMode
 
+from . import options
 from .errors import UsageError
 
 MAX_SHOWN = 20
 
-ROUNDINGS = {
-    "near_even": RoundingMode.RNE,
-    "minMag": RoundingMode.RTZ,
-    "min": RoundingMode.RDN,
-    "max": RoundingMode.RUP,
-}
-_RM_NAME = {v: k for k, v in ROUNDINGS.items()}
+_RM_NAME = options.ROUNDING_NAME
 
 
 @dataclass(frozen=True)
@@ -388,7 +385,7 @@ def check_file(path, fn, rm, engine_name, engine, ftz, max_ulp, out):
     if len(bad) > MAX_SHOWN:
         print(f"  ... {len(bad) - MAX_SHOWN} more failing cases in {Path(path).name}", file=out)
     failed = len(bad)
-    mode = f" r{_RM_NAME[rm]}" if fn.rounds else ""
+    mode = f" {_RM_NAME[rm]}" if fn.rounds else ""
     fast = " ftz (expected from golden.softfloat)" if ftz else ""
     ulp_txt = f", max error {max_err:.0f} ulp (limit {max_ulp})" if max_err is not None else ""
     status = "ok" if not failed else "FAIL"
@@ -417,7 +414,10 @@ def run_files(paths, engine_name="golden", ftz=False, function=None, rounding=No
             rname = rounding
         if fn.rounds and rname is None:
             raise UsageError(f"{path}: cannot tell the rounding mode from the file name (use --rounding)")
-        rm = ROUNDINGS[rname] if (fn.rounds and rname) else RoundingMode.RNE
+        try:
+            rm = options.rounding_mode(rname) if (fn.rounds and rname) else RoundingMode.RNE
+        except ValueError as exc:
+            raise UsageError(f"--rounding: {exc}") from None
         if ftz and fn.cordic:
             raise UsageError(f"{path}: --ftz is not supported for CORDIC vector files")
         jobs.append((path, fn, rm))
@@ -450,14 +450,12 @@ def register(subparsers):
         description="Run Berkeley TestFloat-3 vector files (gzip or plain) through an engine and "
                     "compare results and flags (a NaN matches any NaN).")
     p.add_argument("files", nargs="+", metavar="FILE", help="TestFloat vector file(s)")
-    p.add_argument("--engine", default="golden", choices=sorted(ENGINES),
-                   help="golden (NumPy models, default), amaranth or verilator (rtl.fpu.engines)")
-    p.add_argument("--ftz", action="store_true",
-                   help="fast mode: expected values from the golden model in fast mode")
+    options.add_engine(p, tuple(ENGINES), "golden")
+    options.add_ftz(p, help="fast mode (flush subnormals to zero): expected values from the golden model in "
+                            "fast mode")
     p.add_argument("--function", metavar="F",
                    help="function name, e.g. f32_add (default: from the file name)")
-    p.add_argument("--rounding", choices=list(ROUNDINGS),
-                   help="rounding mode (default: from the file name)")
+    options.add_rounding(p, default=None, help="rounding mode (default: from the file name)")
     p.add_argument("--max-ulp", type=int, default=0, metavar="N",
                    help="CORDIC functions: accept results within N ulp of the correctly rounded value "
                         "(default 0; IEEE operations are always exact)")

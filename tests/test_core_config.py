@@ -45,6 +45,7 @@ def test_constructor_rejects(kwargs, exc, msg):
 def test_export_verilog_and_lint(tmp_path, capsys):
     from rtl.sim.verilator import lint
     out = tmp_path / "sub" / "rap.v"
+    out.parent.mkdir()          # export-verilog, like every command, writes only into existing folders
     assert main(["export-verilog", "-o", str(out)]) == 0
     text = out.read_text()
     assert text == engines.verilog_text("binary32")     # the same text the engines cache

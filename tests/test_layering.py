@@ -32,6 +32,7 @@ LAYER_PREFIXES = (
     ("microasm.cli", SYSTEM),
     ("microasm.cmd_", SYSTEM),
     ("microasm.vectors", SYSTEM),
+    ("microasm.options", SYSTEM),
     ("microasm.kernels.runner", SYSTEM),
     ("microasm.kernels.cli", SYSTEM),
     ("microasm", TOOLS),

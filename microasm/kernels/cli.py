@@ -8,11 +8,13 @@ import numpy as np
 
 from rtl import isa
 
+from .. import options
 from ..errors import UsageError
+from ..options import PROGRAM_ENGINES
 
 __all__ = ["register", "report_data", "controller_split"]
 
-ENGINES = ("reference", "iss", "verilator")
+ENGINES = ("reference",) + PROGRAM_ENGINES
 DEFAULT_CLOCK_MHZ = 50.0
 REPORT_KERNELS = ("fk", "jacobian", "kinematics", "cartesian_error", "controller", "rnea", "le_terms",
                   "le_accumulate", "force_loop", "seraji")
@@ -24,15 +26,17 @@ def register(sub):
     names = ", ".join(KERNELS)
     p = sub.add_parser("robots", help="list the built-in robot descriptions",
                        description="List the built-in robots (name, joints, description).")
-    p.add_argument("--json", action="store_true", help="print a JSON array")
+    options.add_json(p, "print a JSON array instead of text")
     p.set_defaults(handler=cmd_robots)
 
     p = sub.add_parser("compile", help="compile a robot kernel to .uasm",
-                       description=f"Trace KERNEL ({names}) for a robot, schedule it and write RAP assembly.")
-    p.add_argument("kernel", metavar="KERNEL")
-    p.add_argument("--robot", required=True, metavar="NAME|FILE.toml")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.uasm")
-    p.add_argument("--format", choices=list(isa.FORMATS), default="binary32")
+                       description=f"Trace KERNEL ({names}) for a robot, schedule it and write RAP assembly. "
+                                   "A compile that takes more than a few seconds reports its progress on "
+                                   "standard error.")
+    p.add_argument("kernel", metavar="KERNEL", help=f"the kernel: {names}")
+    options.add_robot(p)
+    options.add_output(p, "OUT.uasm", "the assembly file to write")
+    options.add_format(p)
     p.add_argument("--registers", type=_regs, default=isa.NUM_FREGS, metavar="N",
                    help=f"f-registers the allocator may use (3..{isa.NUM_FREGS}; default all)")
     p.add_argument("--with", dest="optional", action="append", default=None, metavar="INPUT",
@@ -40,26 +44,29 @@ def register(sub):
     p.set_defaults(handler=cmd_compile)
 
     p = sub.add_parser("eval", help="evaluate a robot kernel",
-                       description="Evaluate KERNEL on the inputs of a JSON file (an object of named arrays) with "
-                                   "the float64 reference, or compiled and run on the ISS or Verilator. Prints a "
-                                   "JSON object of named arrays (with 'cycles' for iss/verilator).")
-    p.add_argument("kernel", metavar="KERNEL")
-    p.add_argument("--robot", required=True, metavar="NAME|FILE.toml")
-    p.add_argument("--inputs", required=True, metavar="IN.json")
-    p.add_argument("--engine", choices=ENGINES, default="reference")
-    p.add_argument("--format", choices=list(isa.FORMATS), default="binary32")
-    p.add_argument("--json", action="store_true", help="print compact JSON (one line)")
+                       description="Evaluate KERNEL on the inputs of a JSON file (an object of named arrays of "
+                                   "numbers) with the float64 reference, or compiled and run on the ISS, the "
+                                   "Amaranth simulator or Verilator. Prints each output as text, or one JSON "
+                                   "object of named arrays with --json ('cycles' added for the engines that run "
+                                   "the program). " + options.EXIT_STATUS_HELP + ".")
+    p.add_argument("kernel", metavar="KERNEL", help=f"the kernel: {names}")
+    options.add_robot(p)
+    p.add_argument("--inputs", required=True, metavar="IN.json",
+                   help="a JSON object: input name -> number or (nested) array of numbers")
+    options.add_engine(p, ENGINES, "reference")
+    options.add_format(p, help="number format of the compiled kernel (not used by reference)")
+    options.add_json(p, "print one compact JSON object (one line) instead of text")
     p.set_defaults(handler=cmd_eval)
 
     p = sub.add_parser("report", help="operation counts and cycles of every kernel",
                        description="Compile every kernel for a robot and print operation counts, scheduled "
                                    "cycles, the lower bound and the time at a clock, beside the RAP paper's "
                                    "Table 1.")
-    p.add_argument("--robot", required=True, metavar="NAME|FILE.toml")
+    options.add_robot(p)
     p.add_argument("--clock-mhz", type=_clock, default=DEFAULT_CLOCK_MHZ, metavar="F",
                    help=f"clock frequency for the times (default {DEFAULT_CLOCK_MHZ:g})")
-    p.add_argument("--format", choices=list(isa.FORMATS), default="binary32")
-    p.add_argument("--json", action="store_true")
+    options.add_format(p)
+    options.add_json(p, "print one JSON object instead of the tables")
     p.set_defaults(handler=cmd_report)
 
 
@@ -115,11 +122,49 @@ def cmd_robots(args):
     return 0
 
 
-def _compile(kernel, robot, fmt, optional=None, nregs=isa.NUM_FREGS):
+class Progress:
+    """Progress of a long compile on stderr: each scheduling strategy once the compile has run
+    for ``quiet`` seconds, and a line every ``beat`` seconds while one runs (short compiles say
+    nothing)."""
+
+    def __init__(self, what, quiet=2.0, beat=15.0, out=None):
+        import threading
+        import time
+        self.what, self.quiet, self.beat, self.out = what, quiet, beat, out
+        self.clock = time.monotonic
+        self.t0 = self.clock()
+        self.stage = "tracing"
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._beats, daemon=True)
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.done.set()
+        self.thread.join()
+
+    def _say(self, text):
+        print(f"microasm: compile {self.what}: {text} ({self.clock() - self.t0:.0f} s)",
+              file=self.out or sys.stderr, flush=True)
+
+    def _beats(self):
+        while not self.done.wait(self.beat):
+            self._say(f"{self.stage}, still running")
+
+    def __call__(self, k, n, strategy, instructions):
+        if instructions is None:
+            self.stage = f"scheduling with strategy {k}/{n} ({strategy})"
+        elif self.clock() - self.t0 >= self.quiet:
+            self._say(f"strategy {k}/{n} ({strategy}): {instructions} instructions")
+
+
+def _compile(kernel, robot, fmt, optional=None, nregs=isa.NUM_FREGS, progress=None):
     from .compile import CompileError
     from .kernels import compile_kernel
     try:
-        return compile_kernel(kernel, robot, fmt, optional=optional, nregs=nregs)
+        return compile_kernel(kernel, robot, fmt, optional=optional, nregs=nregs, progress=progress)
     except (CompileError, ValueError) as e:
         raise UsageError(f"compile {kernel}: {e}") from None
 
@@ -132,10 +177,9 @@ def cmd_compile(args):
         if bad:
             raise UsageError(f"--with {bad[0]}: kernel '{args.kernel}' has no optional input {bad[0]!r}"
                              + (f" (optional: {', '.join(spec.optional)})" if spec.optional else ""))
-    ck = _compile(args.kernel, robot, args.format, args.optional, args.registers)
-    out = Path(args.output)
-    if not out.parent.exists():
-        raise UsageError(f"cannot write {out}: directory {out.parent} does not exist")
+    out = options.output_path(args.output)
+    with Progress(f"{args.kernel} for {robot.name}") as progress:
+        ck = _compile(args.kernel, robot, args.format, args.optional, args.registers, progress)
     try:
         out.write_text(ck.uasm)
     except OSError as e:
@@ -149,6 +193,8 @@ def cmd_compile(args):
 
 def _read_inputs(path):
     p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"cannot read {path}: it is a directory")
     if not p.is_file():
         raise UsageError(f"cannot read {path}: no such file")
     try:
@@ -185,10 +231,13 @@ def cmd_eval(args):
         obj = {k: json_value(np.asarray(v)) for k, v in out.items()}
     else:
         optional = tuple(k for k in spec.optional if k in values)
-        ck = _compile(args.kernel, robot, args.format, optional)
+        with Progress(f"{args.kernel} for {robot.name}") as progress:
+            ck = _compile(args.kernel, robot, args.format, optional, progress=progress)
         outs, res = run_compiled(ck, values, args.engine)
         if res.halt_reason != isa.HaltReason.HALT:
-            raise UsageError(f"{args.kernel}: the run stopped with {res.halt_reason.name} at {res.halt_pc}")
+            print(f"microasm: {args.kernel}: the program stopped with {res.halt_reason.name} at pc "
+                  f"{res.halt_pc}, not at a HALT (exit status {options.EXIT_FAULT})", file=sys.stderr)
+            return options.EXIT_FAULT
         F = isa.FORMATS[ck.fmt]
         obj = {k: json_value(decode(outs[k], F, ck.outputs[k][1])) for k in ck.outputs}
         obj["cycles"] = res.cycles

@@ -109,7 +109,10 @@ def _lower(g: Graph, live):
 
 
 def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, header=(),
-                  dmem_depth=isa.DEFAULT_DMEM_DEPTH, ucode_depth=isa.DEFAULT_UCODE_DEPTH) -> CompiledKernel:
+                  dmem_depth=isa.DEFAULT_DMEM_DEPTH, ucode_depth=isa.DEFAULT_UCODE_DEPTH,
+                  progress=None) -> CompiledKernel:
+    """``progress(k, n, strategy, instructions)``, if given, is called before (``instructions``
+    None) and after each of the ``n`` scheduling strategies (the time of a large compile)."""
     F = isa.FORMATS[fmt]
     if not MIN_REGS <= nregs <= isa.NUM_FREGS:
         raise CompileError(f"register count must be {MIN_REGS}..{isa.NUM_FREGS}")
@@ -198,7 +201,11 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
     if fixed_words > dmem_depth:
         raise CompileError(f"kernel needs {fixed_words} data words; data memory has {dmem_depth}")
     best = None
-    for strategy in STRATEGIES:
+    for k, strategy in enumerate(STRATEGIES, 1):
+        window, early = strategy
+        label = ("height" if window is None else f"slack {window}") + (", early stores" if early else "")
+        if progress:
+            progress(k, len(STRATEGIES), label, None)
         sched = _Scheduler(g, ops, consumers, stores, home, set(memvals), lat, div_interval, nregs, strategy)
         try:
             instrs, sstats = sched.run()
@@ -206,9 +213,9 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
             if strategy is STRATEGIES[-1] and best is None:
                 raise
             continue
+        if progress:
+            progress(k, len(STRATEGIES), label, len(instrs))
         if best is None or len(instrs) < len(best[1]):
-            window, early = strategy
-            label = ("height" if window is None else f"slack {window}") + (", early stores" if early else "")
             best = (sched, instrs, dict(sstats, strategy=label))
         if len(instrs) + isa.PIPELINE_FILL <= lower * GOOD_ENOUGH:
             break

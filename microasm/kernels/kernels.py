@@ -420,11 +420,11 @@ def build_union(parts, robot) -> Graph:
     return g
 
 
-def compile_kernel(name, robot, fmt="binary32", optional=None, nregs=None):
+def compile_kernel(name, robot, fmt="binary32", optional=None, nregs=None, progress=None):
     from rtl import isa
     g = build(name, robot, optional)
     header = (f"robot: {robot.name} ({robot.source})",)
-    return compile_graph(g, name=name, fmt=fmt, nregs=nregs or isa.NUM_FREGS, header=header)
+    return compile_graph(g, name=name, fmt=fmt, nregs=nregs or isa.NUM_FREGS, header=header, progress=progress)
 
 
 def sample_inputs(name, robot, rng, min_sigma=0.05):

@@ -28,10 +28,14 @@ def check_inputs(kernel, spec, shapes, inputs: dict, allow_matrix_gains=False) -
                          f"(expects {', '.join(spec.inputs + spec.optional)})")
     out = {}
     for k, v in inputs.items():
+        bad = _non_number(v)
+        if bad is not None:
+            raise InputError(f"input {k}: must be a number or a (nested) array of numbers, found {bad}")
         try:
             a = np.asarray(v, dtype=np.float64)
         except (TypeError, ValueError):
-            raise InputError(f"input {k}: must be a number or a (nested) array of numbers") from None
+            raise InputError(f"input {k}: must be a number or a (nested) array of numbers (ragged arrays "
+                             "are not)") from None
         want = shapes[k]
         if a.shape != want and not (allow_matrix_gains and k in ("A", "B", "E") and a.shape == (6, 6)):
             raise InputError(f"input {k}: expected shape {list(want)}, got {list(a.shape)}")
@@ -39,6 +43,24 @@ def check_inputs(kernel, spec, shapes, inputs: dict, allow_matrix_gains=False) -
             raise InputError(f"input {k}: values must be finite")
         out[k] = a
     return out
+
+
+def _non_number(v):
+    """None if ``v`` is a number or a nested list of numbers (JSON ``true`` is not a number), else a
+    short description of the first thing that is not."""
+    if isinstance(v, bool):
+        return f"{str(v).lower()} (a boolean)"
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return None
+    if isinstance(v, (list, tuple)):
+        for item in v:
+            bad = _non_number(item)
+            if bad is not None:
+                return bad
+        return None
+    if isinstance(v, np.ndarray) and v.dtype.kind in "iuf":
+        return None
+    return repr(v)[:40]
 
 
 def to_bits(a, fmt) -> np.ndarray:
@@ -63,7 +85,8 @@ def expected_bits(ck, values: dict) -> dict:
 
 
 def run_compiled(ck, values: dict, engine="iss", image=None):
-    """Run on an engine ('iss' or 'verilator'): (outputs name -> flat uint64 bits, RunResult)."""
+    """Run on a program engine (``iss``, ``amaranth`` or ``verilator``): (outputs name -> flat uint64
+    bits, RunResult)."""
     from microasm.engines import run_image
     F = isa.FORMATS[ck.fmt]
     image = assemble(ck) if image is None else image
