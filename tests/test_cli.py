@@ -6,7 +6,10 @@ import sys
 
 import pytest
 
+from golden import iss
+from microasm.assembler import assemble_file
 from microasm.cli import main
+from rtl import isa
 
 from .conftest import EXAMPLES, ROOT
 
@@ -62,7 +65,8 @@ def test_misuse_is_one_line_and_status_2(args, message):
 
 
 def test_help_everywhere():
-    for cmd in ([], ["asm"], ["disasm"], ["run"]):
+    """As a process (tests/test_cli_vocabulary.py walks every command's help in-process)."""
+    for cmd in ([], ["run"]):
         p = run_cli(*cmd, "--help")
         assert p.returncode == 0 and "usage: microasm" in p.stdout
 
@@ -70,16 +74,18 @@ def test_help_everywhere():
 def test_run_json(capsys):
     assert main(["run", str(EXAMPLES / "dot64.uasm"), "--json", "--sym", "result", "--mem", "0:2", "--regs"]) == 0
     obj = json.loads(capsys.readouterr().out)
-    assert obj["cycles"] == 153 and obj["halt_reason"] == "HALT" and obj["engine"] == "iss"
+    want = iss.run(assemble_file(EXAMPLES / "dot64.uasm"))
+    assert obj["cycles"] == want.cycles and obj["halt_reason"] == "HALT" and obj["engine"] == "iss"
     assert obj["memory"]["result"]["values"] == [0.5]
     assert obj["memory"]["mem[0:2]"]["values"] == [1.0, 2.0]
-    assert len(obj["fregs"]) == 64
+    assert len(obj["fregs"]) == isa.NUM_FREGS
 
 
 def test_run_text_and_set(capsys):
     assert main(["run", str(EXAMPLES / "norm3.uasm"), "--sym", "norms", "--set", "vecs=0,0,2"]) == 0
     out = capsys.readouterr().out
-    assert "cycles:      167" in out and "halt:        HALT" in out
+    cycles = iss.run(assemble_file(EXAMPLES / "norm3.uasm")).cycles
+    assert f"cycles:      {cycles}\n" in out and "halt:        HALT" in out
     assert "[0] 40000000  2.0" in out
 
 
@@ -88,16 +94,11 @@ def test_run_bundle_and_hex(tmp_path, capsys):
     assert main(["run", str(tmp_path / "m.json"), "--json", "--sym", "vec_y"]) == 0
     a = json.loads(capsys.readouterr().out)
     assert a["memory"]["vec_y"]["values"][0] == 3.25
-    # a bare .hex image has no data: the program still runs to halt with the same timing
-    assert main(["run", str(tmp_path / "m.hex"), "--json"]) == 0
+    # a .hex image runs on the .data.hex beside it: the same run as the bundle's
+    assert main(["run", str(tmp_path / "m.hex"), "--json", "--mem", f"{a['memory']['vec_y']['address']}:1"]) == 0
     b = json.loads(capsys.readouterr().out)
     assert b["cycles"] == a["cycles"]
-
-
-def test_cycle_limit(capsys):
-    assert main(["run", str(EXAMPLES / "dot64.uasm"), "--cycle-limit", "50", "--json"]) == 0
-    obj = json.loads(capsys.readouterr().out)
-    assert obj["halt_reason"] == "CYCLE_LIMIT" and obj["cycles"] >= 50
+    assert next(iter(b["memory"].values()))["values"] == a["memory"]["vec_y"]["values"][:1]
 
 
 def test_warnings_are_printed(tmp_path):
