@@ -4,13 +4,15 @@ every command (the commands are read from the parser, not listed here)."""
 
 import argparse
 import json
+import re
+import shlex
 
 import pytest
 
 from microasm import cli, options
 from microasm.cli import build_parser, main
 
-from .conftest import EXAMPLES
+from .conftest import EXAMPLES, ROOT
 
 
 def subcommands():
@@ -168,3 +170,19 @@ def test_eval_on_verilator_equals_iss(capsys, tmp_path):
 @pytest.mark.slow
 def test_eval_on_amaranth_equals_iss(capsys, tmp_path):
     assert _eval(capsys, "amaranth", tmp_path) == _eval(capsys, "iss", tmp_path)
+
+
+def readme_commands():
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```sh\n(.*?)```", text, re.S)
+    return [line.split("#")[0].strip() for block in blocks for line in block.splitlines()
+            if line.startswith("microasm ")]
+
+
+def test_readme_commands_parse():
+    """Every `microasm ...` example of the README is accepted by today's parser (names, options)."""
+    commands = readme_commands()
+    assert len(commands) >= 5
+    for line in commands:
+        args = build_parser().parse_args(shlex.split(line)[1:])
+        assert args.handler
