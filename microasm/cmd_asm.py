@@ -213,7 +213,8 @@ def _load_hex(p, args):
         try:
             img.data = read_hex_words(_read_text(data), img.fmt.width, str(data), f"{fmt} data word")
         except ValueError as e:
-            raise UsageError(str(e)) from None
+            hint = " (a binary64 image? give --format binary64)" if "wider" in str(e) and img.fmt.width < 64 else ""
+            raise UsageError(f"{e}{hint}") from None
         if len(img.data) > img.dmem_depth:
             raise UsageError(f"{data}: {len(img.data)} words do not fit in data memory ({img.dmem_depth} words)")
         if not getattr(args, "data_hex", None):
