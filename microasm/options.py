@@ -35,7 +35,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1        # a check failed (vectors: a case failed) or an engine broke down
 EXIT_USAGE = 2         # misuse or bad input: one line on stderr (source files: file:line:col: error:)
 EXIT_FAULT = 3         # run/eval: the program stopped with a halt reason other than HALT
-EXIT_STATUS_HELP = ("exit status: 0 success, 1 a check failed or an engine broke down, 2 misuse or bad "
+EXIT_STATUS_HELP = ("Exit status: 0 success, 1 a check failed or an engine broke down, 2 misuse or bad "
                     "input, 3 the program stopped with a halt reason other than HALT (a fault or a limit)")
 
 CYCLE_LIMIT_BITS = 32
