@@ -236,3 +236,18 @@ def test_long_compile_reports_progress(tmp_path, capsys):
     assert lines and all(line.startswith("microasm: compile fk for puma560: strategy ") for line in lines)
     assert len(lines) <= len(STRATEGIES)
     assert any(f": {ck.cycles - isa.PIPELINE_FILL} instructions" in line for line in lines)
+
+
+def test_eval_fault_halt_has_its_own_status(tmp_path, capsys, monkeypatch):
+    """eval reports a compiled kernel that stops with a fault like run does (the compiler never
+    emits one, so the run is replaced by a real ISS run of a faulting program)."""
+    from microasm.kernels import runner
+    src = tmp_path / "fault.uasm"
+    src.write_text("        ret\n        halt\n")
+    fault = iss.run(assemble_file(src))
+    monkeypatch.setattr(runner, "run_compiled", lambda ck, values, engine: ({}, fault))
+    p = tmp_path / "q.json"
+    p.write_text(json.dumps({"q": Q}))
+    rc, out, err = cli(capsys, "eval", "fk", "--robot", "puma560", "--inputs", p, "--engine", "iss", "--json")
+    assert rc == EXIT_FAULT and out == ""
+    assert f"stopped with RET_UNDERFLOW at pc {fault.halt_pc}, not at a HALT" in err

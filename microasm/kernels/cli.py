@@ -153,6 +153,11 @@ class Progress:
         while not self.done.wait(self.beat):
             self._say(f"{self.stage}, still running")
 
+    def kernel(self, what):
+        """The same reporter for the next kernel of a multi-kernel command (report)."""
+        self.what, self.stage, self.t0 = what, "tracing", self.clock()
+        return self
+
     def __call__(self, k, n, strategy, instructions):
         if instructions is None:
             self.stage = f"scheduling with strategy {k}/{n} ({strategy})"
@@ -264,12 +269,13 @@ def controller_split(robot):
     return {"control_law": {k: law[k] - kin[k] for k in law}, "solve": {k: full[k] - law[k] for k in law}}
 
 
-def report_data(robot, fmt="binary32", clock_mhz=DEFAULT_CLOCK_MHZ, kernels=REPORT_KERNELS):
-    """Per kernel: counts, cycles, lower bound; Table 1 rows; per-period totals (a dict)."""
+def report_data(robot, fmt="binary32", clock_mhz=DEFAULT_CLOCK_MHZ, kernels=REPORT_KERNELS, progress=None):
+    """Per kernel: counts, cycles, lower bound; Table 1 rows; per-period totals (a dict).
+    ``progress``: a :class:`Progress` for long compiles."""
     from .kernels import PAPER_CLOCK_MHZ, TABLE1
     rows = {}
     for name in kernels:
-        ck = _compile(name, robot, fmt)
+        ck = _compile(name, robot, fmt, progress=progress.kernel(f"{name} for {robot.name}") if progress else None)
         c = ck.counts
         rows[name] = {
             "mul": c["mul"], "add": c["add"], "div": c["div"], "sqrt": c["sqrt"], "sincos": c["sincos"],
@@ -312,7 +318,8 @@ def report_data(robot, fmt="binary32", clock_mhz=DEFAULT_CLOCK_MHZ, kernels=REPO
 
 def cmd_report(args):
     robot = _robot(args.robot)
-    data = report_data(robot, args.format, args.clock_mhz)
+    with Progress(f"report for {robot.name}") as progress:
+        data = report_data(robot, args.format, args.clock_mhz, progress=progress)
     if args.json:
         print(json.dumps(data, indent=1))
         return 0
