@@ -420,7 +420,7 @@ def build_union(parts, robot) -> Graph:
     return g
 
 
-def compile_kernel(name, robot, fmt="binary32", optional=None, nregs=None):
+def compile_kernel(name, robot, fmt="binary32", optional=None, nregs=None, progress=None):
     """Compile kernel ``name`` for ``robot`` in format ``fmt``.  A robot number that overflows the
     format (``golden.robots.check_format``), or a constant derived from them that does, raises
     ``golden.robots.RobotError`` (one line naming the file, and the link and key where known)."""
@@ -432,7 +432,8 @@ def compile_kernel(name, robot, fmt="binary32", optional=None, nregs=None):
     g = build(name, robot, optional)
     header = (f"robot: {robot.name} ({robot.source})",)
     try:
-        return compile_graph(g, name=name, fmt=fmt, nregs=nregs or isa.NUM_FREGS, header=header)
+        return compile_graph(g, name=name, fmt=fmt, nregs=nregs or isa.NUM_FREGS, header=header,
+                             progress=progress)
     except FloatingPointError:
         raise RobotError(f"{robot.source}: a constant the {name} kernel derives from the robot's numbers "
                          f"overflows {F.name if F else fmt}") from None
