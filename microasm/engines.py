@@ -3,21 +3,26 @@
 
 ``run(image, engine="amaranth" | "verilator", *, rounding, ftz, cycle_limit, start_pc, vcd=None)``
 
+``vcd=PATH`` (both engines, one job) writes a waveform and a GTKWave save file ``PATH`` with
+suffix ``.gtkw`` beside it that opens on the program's run (:mod:`microasm.waves`); a path that
+cannot be written is a :class:`~microasm.errors.UsageError` before anything runs, and nothing is
+left under ``PATH`` unless the run halted.
+
 Both engines drive only the host bus of ``docs/architecture.md``: they write the microcode and
 the initial data memory, MODE, START_PC and CYCLE_LIMIT, write CTRL.START, wait for STATUS.done
 and read everything back (CSRs, the debug region for the registers, the whole data memory).
 
-* ``amaranth`` — the Amaranth Python simulator (about a thousand cycles per second);
-  ``vcd=PATH`` writes a waveform and a GTKWave save file ``PATH`` with suffix ``.gtkw`` beside
-  it.  :func:`run_batch_amaranth` runs many images in one simulation.
+* ``amaranth`` — the Amaranth Python simulator (about a thousand cycles per second).
+  :func:`run_batch_amaranth` runs many images in one simulation.
 * ``verilator`` — Verilog from Amaranth compiled with the C++ harness ``rtl/sim/rap_harness.cpp``
   (by ``rtl/sim/verilator.py``, built once per design and cached by content) that reads a batch
-  of programs from stdin and runs each to halt with no per-cycle Python; ``vcd=PATH`` uses a
-  separately cached tracing build.
+  of programs from stdin and runs each to halt with no per-cycle Python; the model is built with
+  ``--trace`` and ``vcd=PATH`` switches the waveform on at run time.
   :func:`run_batch` runs many images in one process launch (the differential tests use it).
 """
 
 import os
+import time
 from pathlib import Path
 
 from rtl import isa
@@ -28,7 +33,12 @@ __all__ = ["run", "run_batch", "run_batch_amaranth", "ENGINES", "EngineError", "
 
 ENGINES = ("amaranth", "verilator")
 DEFAULT_MAX_CYCLES = 10_000_000
+AMARANTH_PERIOD_FS = 10_000_000    # the Amaranth simulation's clock period (10 ns; its VCD counts fs)
 CFLAGS = ("-O2",)
+# Verilator options of the RAP model: traced (the harness opens a waveform only when asked; names
+# that start with "_", the unnamed wires, are not traced) with a 1 ns time unit, so the waveform's
+# 10-unit cycle reads as 10 ns, as in the Amaranth engine's.
+VERILATOR_FLAGS = ("--trace", "--timescale", "1ns/1ns")
 UCODE_LANES = (isa.WORD_BITS + 31) // 32
 CSR_BASE = isa.HOST_REGION["csr"][0]
 DMEM_BASE = isa.HOST_REGION["dmem"][0]
@@ -102,12 +112,6 @@ def run_image(image, engine, *, rounding, ftz, cycle_limit, vcd=None):
     return run(image, engine=engine, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, vcd=vcd)
 
 
-def gtkw_traces(dut):
-    """Signals for the GTKWave save file: pcs, the issuing instruction's fields, unit valid and
-    result, register-file writes (``RAP.probes``, filled in when the design is elaborated)."""
-    return list(getattr(dut, "probes", {}).values())
-
-
 def _run_amaranth(image, *, rounding, ftz, cycle_limit, start_pc, vcd, max_cycles):
     job = HarnessJob(image, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, start_pc=start_pc)
     return run_batch_amaranth([job], vcd=vcd, max_cycles=max_cycles)[0]
@@ -126,6 +130,9 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
     jobs = [j if isinstance(j, HarnessJob) else HarnessJob(j) for j in jobs]
     if vcd is not None and len(jobs) != 1:
         raise ValueError("run_batch_amaranth: vcd needs exactly one job")
+    if vcd is not None:
+        from . import waves
+        waves.check_path(vcd)            # before the design is elaborated
     results = [None] * len(jobs)
     for (fname, ud, dd), idx in _groups(jobs).items():
         fmt = isa.FORMATS[fname]
@@ -135,7 +142,7 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
         top.domains.sync = cd = ClockDomain("sync")
         top.submodules.rap = dut
         outs = {}
-        counters = {"run": 0, "total": 0}
+        counters = {"run": 0, "total": 0, "start": 0, "end": 0}
 
         async def tb(ctx, idx=idx, dut=dut, cd=cd, lanes=lanes, outs=outs, ud=ud, dd=dd, counters=counters):
             ushadow = {}
@@ -188,6 +195,7 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
                 await write(CSR_BASE | CSR.MODE, job.mode)
                 await write(CSR_BASE | CSR.START_PC, job.pc)
                 await write(CSR_BASE | CSR.CYCLE_LIMIT, job.limit)
+                counters["start"] = counters["total"]
                 await write(CSR_BASE | CSR.CTRL, 1)
                 n = 0
                 while not ctx.get(dut.done):
@@ -197,6 +205,7 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
                         outs[k] = None
                         break
                 counters["run"] += n
+                counters["end"] = counters["total"]
                 if outs.get(k, 0) is None:
                     continue
                 csr = await read_many([CSR_BASE | CSR.CYCLES, CSR_BASE | CSR.STATUS, CSR_BASE | CSR.HALT_PC,
@@ -210,14 +219,11 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
                 outs[k] = (csr, regs, misc, mem)
 
         sim = Simulator(top)
-        sim.add_clock(1e-8, domain="sync")
+        sim.add_clock(AMARANTH_PERIOD_FS * 1e-15, domain="sync")
         sim.add_testbench(tb)
         t0 = time.perf_counter()
         if vcd is not None:
-            vcd = Path(vcd)
-            vcd.parent.mkdir(parents=True, exist_ok=True)
-            with sim.write_vcd(str(vcd), str(vcd.with_suffix(".gtkw")), traces=gtkw_traces(dut)):
-                sim.run()
+            _amaranth_waveform(sim, vcd, counters, outs)
         else:
             sim.run()
         if stats is not None:
@@ -236,6 +242,28 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
             results[k] = _result(cycles, status, halt_pc, flags, join(regs), misc[:8], misc[8:16], misc[16],
                                  join(mem))
     return results
+
+
+def _amaranth_waveform(sim, vcd, counters, outs):
+    """Run ``sim`` writing the waveform ``vcd`` (with readable names) and its ``.gtkw``; nothing
+    is left under ``vcd`` unless the program halted."""
+    from . import waves
+    with waves.Output(vcd) as out:
+        raw = out.tmp_vcd.with_name(out.tmp_vcd.name + ".raw")
+        try:
+            with sim.write_vcd(str(raw)):
+                sim.run()
+            if None in outs.values():
+                out.discard()
+                return
+            waves.clean_vcd(raw, out.tmp_vcd)
+        finally:
+            raw.unlink(missing_ok=True)
+        # the clock rises half a period into each tick: the window runs from the START write's
+        # cycle to the end of the cycle where done was seen
+        window = (counters["start"] * AMARANTH_PERIOD_FS, counters["end"] * AMARANTH_PERIOD_FS)
+        waves.write_gtkw(out.tmp_gtkw, out.tmp_vcd, window, shown=out)
+        out.commit()
 
 
 def _groups(jobs):
@@ -270,9 +298,9 @@ def _harness_source():
 
 
 
-def _harness(fmt, ucode_depth, dmem_depth, trace):
+def _harness(fmt, ucode_depth, dmem_depth):
     defs = {
-        "TRACE": int(bool(trace)), "UCODE_LANES": UCODE_LANES, "DMEM_LANES": fmt.width // 32,
+        "UCODE_LANES": UCODE_LANES, "DMEM_LANES": fmt.width // 32,
         "UCODE_DEPTH": f"{ucode_depth}u", "DMEM_DEPTH": f"{dmem_depth}u", "NUM_FREGS": isa.NUM_FREGS,
         "CSR_BASE": f"0x{CSR_BASE:x}u", "DMEM_BASE": f"0x{DMEM_BASE:x}u", "UCODE_BASE": f"0x{UCODE_BASE:x}u",
         "DEBUG_BASE": f"0x{DEBUG_BASE:x}u",
@@ -336,7 +364,7 @@ def verilog_text(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAUL
     from amaranth.back import verilog
 
     from rtl.core import RAP
-    from rtl.sim.verilator import cache_dir, to_verilog
+    from rtl.sim.verilator import cache_dir, progress, readable_names, to_verilog
     fmt = isa.FORMATS[fmt] if isinstance(fmt, str) else fmt
     key = (fmt.name, ucode_depth, dmem_depth, sim)
     if key in _VERILOG_CACHE:
@@ -346,29 +374,32 @@ def verilog_text(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAUL
     if path.exists():
         text = path.read_text()
     else:
+        t0 = time.monotonic()
+        progress(f"converting the {fmt.name} RAP (ucode {ucode_depth}, data {dmem_depth}) to Verilog ...")
         if sim:
             top, ports = sim_top(fmt, ucode_depth, dmem_depth)
-            text = verilog.convert(top, name="rap", ports=ports, emit_src=False)
+            text = readable_names(verilog.convert(top, name="rap", ports=ports, emit_src=False))
         else:
             text = to_verilog(RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth), name="rap")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)
         os.replace(tmp, path)
+        progress(f"converted to Verilog in {time.monotonic() - t0:.0f} s")
     _VERILOG_CACHE[key] = text
     return text
 
 
-def verilator_executable(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH,
-                         trace=False):
-    """The compiled batch harness for one RAP configuration (built once, cached by content)."""
+def verilator_executable(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
+    """The compiled batch harness for one RAP configuration (built once, cached by content).  It
+    is built with ``--trace`` (:data:`VERILATOR_FLAGS`) and writes a waveform only when run with
+    ``--vcd PATH``, so traced and untraced runs share one model."""
     from rtl.sim.verilator import build_executable
     fmt = isa.FORMATS[fmt] if isinstance(fmt, str) else fmt
     text = verilog_text(fmt, ucode_depth, dmem_depth, sim=True)
-    flags = ("--trace",) if trace else ()
-    name = f"rap-{fmt.short}-u{ucode_depth}-d{dmem_depth}{'-trace' if trace else ''}"
-    return build_executable(name, {"rap.v": text}, "rap", _harness(fmt, ucode_depth, dmem_depth, trace),
-                            cflags=CFLAGS, verilator_flags=flags)
+    name = f"rap-{fmt.short}-u{ucode_depth}-d{dmem_depth}"
+    return build_executable(name, {"rap.v": text}, "rap", _harness(fmt, ucode_depth, dmem_depth),
+                            cflags=CFLAGS, verilator_flags=tuple(VERILATOR_FLAGS))
 
 
 def _job_text(job):
@@ -400,17 +431,30 @@ def run_batch(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None):
     waveform from the tracing build.  ``stats``, a dict, receives ``run_cycles`` (cycles spent
     running programs), ``total_cycles`` (with the bus transfers), ``seconds`` (wall clock of the
     harness), ``cpu_seconds`` and ``run_cpu_seconds`` (CPU time, all / in the run phases)."""
-    import subprocess
     jobs = [j if isinstance(j, HarnessJob) else HarnessJob(j) for j in jobs]
     if vcd is not None and len(jobs) != 1:
         raise ValueError("run_batch: vcd needs exactly one job")
+    if vcd is not None:
+        from . import waves
+        with waves.Output(vcd) as out:       # the path is checked before a model is built
+            results, info = _run_groups(jobs, max_cycles, stats, out.tmp_vcd)
+            waves.write_gtkw(out.tmp_gtkw, out.tmp_vcd, (info["wave_start"], info["wave_end"]),
+                             shown=out)
+            out.commit()
+        return results
+    return _run_groups(jobs, max_cycles, stats)[0]
+
+
+WINDOW_KEYS = ("wave_start", "wave_end")     # the harness's waveform times of the run (not stats)
+
+
+def _run_groups(jobs, max_cycles, stats, vcd=None):
+    import subprocess
     results = [None] * len(jobs)
+    info = {}
     for (fname, ud, dd), idx in _groups(jobs).items():
-        exe = verilator_executable(fname, ud, dd, trace=vcd is not None)
-        args = [str(exe), "--max-cycles", str(max_cycles)]
-        if vcd is not None:
-            Path(vcd).parent.mkdir(parents=True, exist_ok=True)
-            args += ["--vcd", str(vcd)]
+        exe = verilator_executable(fname, ud, dd)
+        args = [str(exe), "--max-cycles", str(max_cycles)] + (["--vcd", str(vcd)] if vcd is not None else [])
         text = "\n".join(_job_text(jobs[k]) for k in idx) + "\nE\n"
         proc = subprocess.run(args, input=text.encode(), capture_output=True)
         if proc.returncode != 0:
@@ -424,11 +468,13 @@ def run_batch(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None):
                 raise EngineError(f"verilator engine: no halt within {max_cycles} cycles")
             results[k] = _parse(lines[pos:pos + 4], jobs[k].image)
             pos += 4
-        if stats is not None:
-            for item in proc.stderr.decode().split():
-                if "=" in item:
-                    key, val = item.split("=", 1)
+        for item in proc.stderr.decode().split():
+            if "=" in item:
+                key, val = item.split("=", 1)
+                if key in WINDOW_KEYS:
+                    info[key] = int(val)
+                elif stats is not None:
                     stats[key] = stats.get(key, 0) + float(val)
-    return results
+    return results, info
 
 

@@ -18,7 +18,7 @@ calls, halt, cycle counter), :class:`rtl.addralu.AddressALU`, :class:`rtl.regfil
 
 import importlib
 
-from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal
+from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, Value
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -29,7 +29,7 @@ from .memories import DataMemory, MicrocodeMemory
 from .regfile import RegFile
 from .sequencer import Sequencer
 
-__all__ = ["RAP", "UNIT_CLASSES", "check_format", "check_depth"]
+__all__ = ["RAP", "UNIT_CLASSES", "check_format", "check_depth", "waveform_probes"]
 
 # unit name -> (module, class)
 UNIT_CLASSES = {
@@ -79,6 +79,42 @@ def available_units():
     return tuple(u for u in UNIT_CLASSES if _unit_class(u) is not None)
 
 
+# ---- waveform probes: the one table of what a waveform viewer shows (microasm.waves builds the
+# GTKWave view from it).  Rows (group path, signal name in the RAP scope, kind); kind is "float" (a
+# floating-point bus), "dec" (a number, address or register index), an ISA enum (shown by member
+# name) or None (bits, in hex).
+SEQ_PROBES = ("fetch_pc", "d_pc", "i_pc", "issue", "busy", "done", "cycles", "halt_reason", "halt_pc")
+_SEQ_KINDS = {"fetch_pc": "dec", "d_pc": "dec", "i_pc": "dec", "cycles": "dec", "halt_reason": isa.HaltReason,
+              "halt_pc": "dec"}
+_UNIT_PROBES = {"fcmp": ("o_fcc",), "cordic": ("o_result2",)}
+WRITE_PORTS = ("c2", "c", "d", "m", *A_UNITS, "l")   # register-file write ports, lowest priority first
+SLOT_NAMES = {"add": "add slot", "mul": "multiply slot", "xfn": "divide/sqrt/CORDIC slot", "mem": "memory slot",
+              "alu": "address-ALU slot", "seq": "sequencer slot"}
+HOST_BUS = ("bus_addr", "bus_we", "bus_re", "bus_wdata", "bus_rdata", "done")
+
+
+def waveform_probes(units=None):
+    """``[(group, name, kind)]`` for a RAP with ``units`` (default: the units present)."""
+    units = available_units() if units is None else units
+    rows = [(("sequencer",), f"seq_{n}", _SEQ_KINDS.get(n)) for n in SEQ_PROBES]
+    rows += [(("sequencer",), "csr_mode", None), (("sequencer",), "csr_flags", isa.Flag),
+             (("sequencer",), "csr_fcc", None)]
+    for f in isa.FIELDS:
+        rows.append((("instruction", SLOT_NAMES[f.slot]), f"insn_{f.name}", f.enum or "dec"))
+    for u in units:
+        rows += [(("units", u), f"{u}_{p}", None) for p in ("i_valid", "o_valid")]
+        rows += [(("units", u), f"{u}_{p}", "float" if p.startswith("o_result") else None)
+                 for p in ("o_result",) + _UNIT_PROBES.get(u, ())]
+    for p in WRITE_PORTS:
+        if p not in A_UNITS or p in units:
+            rows += [(("register writes", p), f"rf_we_{p}", None), (("register writes", p), f"rf_waddr_{p}", "dec"),
+                     (("register writes", p), f"rf_wdata_{p}", "float")]
+    rows += [(("memory port",), n, k) for n, k in (("dmem_load", None), ("dmem_store", None), ("dmem_addr", "dec"),
+                                                    ("dmem_wdata", "float"), ("dmem_rdata", "float"))]
+    rows += [(("host bus",), n, None) for n in HOST_BUS]
+    return rows
+
+
 def _delay(m, value, n, name):
     """``value`` delayed by ``n`` register stages (``n`` = 0: the value itself)."""
     for k in range(n):
@@ -115,7 +151,7 @@ class RAP(wiring.Component):
         m.submodules.dmem = dmem = DataMemory(W, self.dmem_depth)
         m.submodules.alu = alu = AddressALU()
         # write ports, lowest priority first: C2, C, D, M, A (fadd, fcvt, fcmp, fsgn), L
-        wports = ["c2", "c", "d", "m", *A_UNITS, "l"]
+        wports = list(WRITE_PORTS)
         rports = ["a_s1", "a_s2", "m_s1", "m_s2", "x_s1", "x_s2", "mem_r"]
         m.submodules.rf = rf = RegFile(W, len(rports), len(wports))
         wp = {name: k for k, name in enumerate(wports)}
@@ -127,7 +163,7 @@ class RAP(wiring.Component):
         start_pc = Signal(16, name="start_pc")
         cycle_limit = Signal(32, name="cycle_limit")
         flags = Signal(5, name="flags")
-        fcc = Signal(name="fcc")
+        fcc = Signal(name="fcc_q")
         start_ignored = Signal(name="start_ignored")
         ucode_ignored = Signal(name="ucode_write_ignored")
         m.d.comb += [seq.start_pc.eq(start_pc), seq.cycle_limit.eq(cycle_limit),
@@ -367,32 +403,30 @@ class RAP(wiring.Component):
             m.d.sync += [rdata_q.eq(rdata), dm_q.eq(dm_sel)]
         m.d.comb += self.bus_rdata.eq(Mux(dm_q, dmem.h_rdata, rdata_q))
 
-        # signals for waveform viewers, under readable names (microasm.engines puts them in the .gtkw file)
-        probes = {}
+        self.probes = self._probes(m, seq, mode, flags, fcc, units, rf, dmem)
+        return m
 
-        def probe(name, value):
-            sig = Signal.like(value, name=name)
+    def _probes(self, m, seq, mode, flags, fcc, units, rf, dmem):
+        """Signals for waveform viewers under readable names (:func:`waveform_probes` lists them;
+        ``microasm.waves`` puts them in the GTKWave save file): copies in the RAP scope."""
+        src = {f"seq_{n}": getattr(seq, "fetch_addr" if n == "fetch_pc" else n) for n in SEQ_PROBES}
+        src.update({"csr_mode": mode, "csr_flags": flags, "csr_fcc": fcc})
+        src.update({f"insn_{f.name}": getattr(seq.i_insn, f.name) for f in isa.FIELDS})
+        for name, u in units.items():
+            for port in _UNIT_PROBES.get(name, ()) + ("i_valid", "o_valid", "o_result"):
+                src[f"{name}_{port}"] = getattr(u, port)
+        for k, port in enumerate(WRITE_PORTS):
+            src.update({f"rf_we_{port}": rf.wr_en[k], f"rf_waddr_{port}": rf.wr_addr[k],
+                        f"rf_wdata_{port}": rf.wr_data[k]})
+        src.update({"dmem_load": dmem.c_re, "dmem_store": dmem.c_we, "dmem_addr": dmem.c_addr,
+                    "dmem_wdata": dmem.c_wdata, "dmem_rdata": dmem.c_rdata})
+        probes = {}
+        for _group, name, _kind in waveform_probes(tuple(units)):
+            if name in self.signature.members:
+                probes[name] = getattr(self, name)
+                continue
+            value = Value.cast(src[name])
+            sig = Signal(len(value), name=name)
             m.d.comb += sig.eq(value)
             probes[name] = sig
-
-        for name, value in (("fetch_pc", seq.fetch_addr), ("d_pc", seq.d_pc), ("i_pc", seq.i_pc),
-                            ("issue", seq.issue)):
-            probe(name, value)
-        probes["i_insn"] = seq.i_insn
-        for name, value in (("busy", seq.busy), ("cycles", seq.cycles), ("halt_reason", seq.halt_reason)):
-            probe(name, value)
-        for name, u in units.items():
-            probe(f"{name}_i_valid", u.i_valid)
-            probe(f"{name}_o_valid", u.o_valid)
-            probe(f"{name}_o_result", u.o_result)
-        for k, port in enumerate(wports):
-            probe(f"rf_we_{port}", rf.wr_en[k])
-            probe(f"rf_waddr_{port}", rf.wr_addr[k])
-            probe(f"rf_wdata_{port}", rf.wr_data[k])
-        probe("dmem_store", dmem.c_we)
-        probe("dmem_load", dmem.c_re)
-        probe("dmem_addr", dmem.c_addr)
-        probes["flags"] = flags
-        probes["fcc"] = fcc
-        self.probes = probes
-        return m
+        return probes

@@ -1,4 +1,5 @@
 // RAP batch harness (driven by microasm/engines.py; defines prepended there): runs programs read from stdin through the host bus.
+// Built with --trace; a waveform is written only when asked for (--vcd PATH), so one model serves traced and untraced runs.
 #include <chrono>
 #include <ctime>
 #include <cstdint>
@@ -9,25 +10,17 @@
 #include <vector>
 #include "verilated.h"
 #include "Vrap.h"
-#if TRACE
 #include "verilated_vcd_c.h"
-#endif
 
 static Vrap* top;
 static uint64_t sim_time = 0, total_cycles = 0;
-#if TRACE
-static VerilatedVcdC* tfp = nullptr;
-#endif
+static VerilatedVcdC* tfp = nullptr;  // open only with --vcd
 
 static void tick() {
     top->raw_clk = 1; top->eval();
-#if TRACE
     if (tfp) tfp->dump(sim_time * 10 + 5);
-#endif
     top->raw_clk = 0; top->eval();
-#if TRACE
     if (tfp) tfp->dump(sim_time * 10 + 10);
-#endif
     sim_time++;
 }
 
@@ -71,17 +64,14 @@ int main(int argc, char** argv) {
         if (!strcmp(argv[i], "--vcd") && i + 1 < argc) vcd = argv[++i];
         else if (!strcmp(argv[i], "--max-cycles") && i + 1 < argc) max_cycles = strtoull(argv[++i], nullptr, 10);
     }
+    if (vcd) ctx->traceEverOn(true);
     top = new Vrap{ctx};
-#if TRACE
     if (vcd) {
-        Verilated::traceEverOn(true);
         tfp = new VerilatedVcdC;
         top->trace(tfp, 99);
         tfp->open(vcd);
+        if (!tfp->isOpen()) { fprintf(stderr, "cannot write %s\n", vcd); return 2; }
     }
-#else
-    if (vcd) { fprintf(stderr, "this build has no tracing\n"); return 2; }
-#endif
     std::vector<char> buf;
     {
         char chunk[1 << 16];
@@ -96,7 +86,7 @@ int main(int argc, char** argv) {
     top->raw_clk = 0; top->rst_req = 1; top->eval(); tick(); tick(); top->rst_req = 0;
     auto t0 = std::chrono::steady_clock::now();
     std::clock_t c0 = std::clock(), run_cpu = 0;
-    unsigned long long run_cycles = 0;
+    unsigned long long run_cycles = 0, run_start = 0, run_end = 0;
     for (;;) {
         std::string tag = token();
         if (tag != "J") break;
@@ -121,6 +111,7 @@ int main(int argc, char** argv) {
         bus_write(CSR_BASE | CSR_MODE, mode);
         bus_write(CSR_BASE | CSR_START_PC, pc);
         bus_write(CSR_BASE | CSR_CYCLE_LIMIT, limit);
+        run_start = sim_time * 10;  // waveform time of the START write (the view's left edge)
         bus_write(CSR_BASE | CSR_CTRL, 1);
         unsigned long long n = 0;
         bool timeout = false;
@@ -130,6 +121,7 @@ int main(int argc, char** argv) {
             if (++n > max_cycles) { timeout = true; break; }
         }
         run_cpu += std::clock() - r0;
+        run_end = sim_time * 10;
         run_cycles += n;
         if (timeout) { printf("T\n"); fflush(stdout); continue; }
         uint32_t cycles = bus_read(CSR_BASE | CSR_CYCLES);
@@ -154,12 +146,11 @@ int main(int argc, char** argv) {
     }
     double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     double cpu = double(std::clock() - c0) / CLOCKS_PER_SEC, rcpu = double(run_cpu) / CLOCKS_PER_SEC;
-    fprintf(stderr, "run_cycles=%llu total_cycles=%llu seconds=%.6f cpu_seconds=%.6f run_cpu_seconds=%.6f\n",
-            run_cycles, (unsigned long long)sim_time, secs, cpu, rcpu);
+    fprintf(stderr, "run_cycles=%llu total_cycles=%llu seconds=%.6f cpu_seconds=%.6f run_cpu_seconds=%.6f "
+            "wave_start=%llu wave_end=%llu\n", run_cycles, (unsigned long long)sim_time, secs, cpu, rcpu,
+            run_start, run_end);
     fflush(stdout);
-#if TRACE
-    if (tfp) { tfp->close(); }
-#endif
+    if (tfp) tfp->close();
     top->final();
     delete top;
     delete ctx;
