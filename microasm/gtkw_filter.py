@@ -28,8 +28,11 @@ def float_text(digits):
         return "+inf" if x > 0 else "-inf"
     for prec in range(1, 18):
         text = f"{x:.{prec}g}"
-        if struct.pack(fmt, float(text)) == raw:
-            return text
+        try:
+            if struct.pack(fmt, float(text)) == raw:
+                return text
+        except OverflowError:        # rounded past the largest finite binary32
+            continue
     return repr(x)
 
 
@@ -63,7 +66,7 @@ def main(argv=None):
         digits = line.strip()
         try:
             text = translate(digits)
-        except ValueError:
+        except (ValueError, OverflowError):
             text = digits
         sys.stdout.write(text + "\n")
         sys.stdout.flush()

@@ -6,9 +6,10 @@ save file (``.gtkw``) that opens a waveform on the program's run.
   simulation runs.
 * :class:`Output` — the VCD and the ``.gtkw`` are written under temporary names beside the target
   and renamed only when both are complete, so a failed run leaves nothing half-written.
-* :func:`clean_vcd` — Amaranth's VCD with readable names: unnamed wires (``$signal``) left out, and
-  a de-duplicated name ``x$12`` written ``x_12`` (Verilator VCDs are made readable in the Verilog:
-  ``rtl.sim.verilator.readable_names``).
+* :func:`clean_vcd` — Amaranth's VCD with readable names: unnamed wires (``$signal``) left out, a
+  de-duplicated name ``x$12`` written ``x_12``, a struct field ``\\i_insn.a_op`` written
+  ``i_insn.a_op`` (GTKWave shows it under ``i_insn``, as in the Verilator VCD).  Verilator VCDs
+  are made readable in the Verilog: ``rtl.sim.verilator.readable_names``.
 * :func:`write_gtkw` — the view: the probes of :func:`rtl.core.waveform_probes` in groups
   (sequencer, instruction fields by slot, each unit, register-file write ports, memory port,
   host bus) under short aliases, floating-point buses and ISA fields shown as numbers and names
@@ -140,6 +141,8 @@ def _clean_header(text):
                 continue
             kept.add(ident)
             new = ref.replace("$", "_")
+            if new.startswith("\\") and "[" not in new:
+                new = new[1:]             # a struct field "\\i_insn.a_op": as Verilator writes it
             while new in scopes[-1]:
                 new += "_"
             scopes[-1].add(new)

@@ -1,6 +1,5 @@
-"""``microasm.engines.run`` on both engines: run settings reach the hardware, waveforms are written.
-Cost: ~15 s (Amaranth) plus the shared binary32 Verilator build; the Verilator waveform test
-needs its own tracing build and is marked slow."""
+"""``microasm.engines.run`` on both engines: run settings reach the hardware.
+Cost: ~15 s (Amaranth) plus the shared binary32 Verilator build.  Waveforms: tests/test_waveforms.py."""
 
 from pathlib import Path
 
@@ -53,24 +52,4 @@ def test_verilator_settings():
     assert engines.run(img, "verilator").state() == iss.run(img).state()
 
 
-def test_amaranth_vcd(tmp_path):
-    img = _small()
-    vcd = tmp_path / "w" / "small.vcd"
-    engines.run(img, "amaranth", vcd=vcd)
-    gtkw = vcd.with_suffix(".gtkw")
-    assert vcd.stat().st_size > 1000
-    text = gtkw.read_text()
-    for name in ("i_pc", "i_insn.a_op", "fadd_o_result", "rf_wdata_fadd", "rf_we_l", "issue", "cycles"):
-        assert name in text, name
-    assert "$var" in vcd.read_text()[:200000]
-
-
-@pytest.mark.slow
-def test_verilator_vcd(tmp_path):
-    img = assemble_file(ROOT / "examples" / "norm3.uasm")
-    vcd = tmp_path / "norm3.vcd"
-    out = engines.run(img, "verilator", vcd=vcd)
-    assert out.state() == iss.run(img).state()
-    head = vcd.read_text()[:400000]
-    for name in ("i_pc", "fetch_addr", "wr_data", "o_result"):
-        assert name in head, name
+# waveforms (--vcd on both engines): tests/test_waveforms.py
