@@ -193,7 +193,10 @@ def _filter_command(kind):
 
 
 def _label(group, name):
-    """A probe's alias: its name without the group's prefix (``fadd_o_result`` -> ``o_result``)."""
+    """A probe's alias: its name without the group's prefix (``fadd_o_result`` -> ``o_result``,
+    ``rf_wdata_c2`` in the group of port c2 -> ``data``)."""
+    if group[0] == "register writes":
+        return {"we": "we", "waddr": "addr", "wdata": "data"}[name.split("_")[1]]
     for prefix in ("seq_", "insn_", "csr_", "rf_", "dmem_", "bus_"):
         if name.startswith(prefix):
             return name[len(prefix):] if prefix not in ("csr_", "bus_") else name

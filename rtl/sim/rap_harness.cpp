@@ -10,17 +10,24 @@
 #include <vector>
 #include "verilated.h"
 #include "Vrap.h"
+#if VM_TRACE  // set by Verilator: 1 in the project's --trace build (0 only in bench_core.py --untraced)
 #include "verilated_vcd_c.h"
+#endif
 
 static Vrap* top;
 static uint64_t sim_time = 0, total_cycles = 0;
+#if VM_TRACE
 static VerilatedVcdC* tfp = nullptr;  // open only with --vcd
+#define DUMP(t) do { if (tfp) tfp->dump(t); } while (0)
+#else
+#define DUMP(t) do { } while (0)
+#endif
 
 static void tick() {
     top->raw_clk = 1; top->eval();
-    if (tfp) tfp->dump(sim_time * 10 + 5);
+    DUMP(sim_time * 10 + 5);
     top->raw_clk = 0; top->eval();
-    if (tfp) tfp->dump(sim_time * 10 + 10);
+    DUMP(sim_time * 10 + 10);
     sim_time++;
 }
 
@@ -64,6 +71,7 @@ int main(int argc, char** argv) {
         if (!strcmp(argv[i], "--vcd") && i + 1 < argc) vcd = argv[++i];
         else if (!strcmp(argv[i], "--max-cycles") && i + 1 < argc) max_cycles = strtoull(argv[++i], nullptr, 10);
     }
+#if VM_TRACE
     if (vcd) ctx->traceEverOn(true);
     top = new Vrap{ctx};
     if (vcd) {
@@ -72,6 +80,10 @@ int main(int argc, char** argv) {
         tfp->open(vcd);
         if (!tfp->isOpen()) { fprintf(stderr, "cannot write %s\n", vcd); return 2; }
     }
+#else
+    if (vcd) { fprintf(stderr, "this model was built without --trace\n"); return 2; }
+    top = new Vrap{ctx};
+#endif
     std::vector<char> buf;
     {
         char chunk[1 << 16];
@@ -150,7 +162,9 @@ int main(int argc, char** argv) {
             "wave_start=%llu wave_end=%llu\n", run_cycles, (unsigned long long)sim_time, secs, cpu, rcpu,
             run_start, run_end);
     fflush(stdout);
+#if VM_TRACE
     if (tfp) tfp->close();
+#endif
     top->final();
     delete top;
     delete ctx;
