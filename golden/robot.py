@@ -16,6 +16,9 @@ Conventions (the RAP paper's eq. numbers in brackets):
 * Coriolis/centrifugal coefficients ``C`` have shape (n, n, n) with
   tau_c[i] = sum_jk C[i, j, k] qd[j] qd[k] and C[i, j, k] = C[i, k, j] (the h_ijk of the
   Uicker-Kahn Lagrange-Euler formulation).
+* A robot's task (``robot.task``, m <= 6 rows of [v; w], e.g. (x, y) for a planar two-link arm):
+  the kernel-level outputs keep those rows of x, J, J' q', the errors and the commanded
+  accelerations, and take m-vectors for vd, A, B, xdd_ff (all six rows for a spatial arm).
 * Rigid-body torques exclude motor inertia and friction; ``motor=True`` adds G^2 Jm qdd_i and
   ``friction=True`` adds |G| (B |G| qd_i + Tc(sign qd_i)).
 """
@@ -27,13 +30,25 @@ import numpy as np
 from golden.robots import Robot, exact_cos_sin
 
 __all__ = [
-    "link_transform", "link_transforms", "fk", "rpy_from_R", "R_from_rpy", "jacobian_matrix",
+    "task_rows", "task_full6", "link_transform", "link_transforms", "fk", "rpy_from_R", "R_from_rpy", "jacobian_matrix",
     "jdot_qd", "jacobian", "differential_motion", "desired_twist", "cartesian_error",
     "DLS_SIGMA_THRESHOLD", "DLS_LAMBDA_MAX", "solve_acceleration", "controller", "rnea",
     "le_terms", "le_accumulate", "le_tau", "motor_friction_torque", "energy", "forward_dynamics",
     "force_loop_terms", "force_loop", "SERAJI_GAINS", "SERAJI_STATE", "seraji_initial_state",
     "seraji_step", "seraji", "KERNELS", "evaluate",
 ]
+
+
+def task_rows(robot: Robot, v) -> np.ndarray:
+    """The task rows (``robot.task``) of a 6-vector or of a 6-row matrix."""
+    return np.asarray(v)[list(robot.task)]
+
+
+def task_full6(robot: Robot, v) -> np.ndarray:
+    """A task vector (m) in the task rows of a 6-vector, zero elsewhere."""
+    out = np.zeros(6)
+    out[list(robot.task)] = _vec(v, robot.m, "task vector")
+    return out
 
 
 def _vec(x, n=None, name="array"):
@@ -108,9 +123,10 @@ def R_from_rpy(rpy) -> np.ndarray:
 
 
 def fk(robot: Robot, q) -> dict:
-    """Forward kinematics [eq. 1-4]: ``T`` = T_n (4x4), ``x`` = (p, roll, pitch, yaw) (6)."""
+    """Forward kinematics [eq. 1-4]: ``T`` = T_n (4x4), ``x`` = the task rows of
+    (p, roll, pitch, yaw) (m; yaw is the angle about z of a planar arm)."""
     T = link_transforms(robot, q)[-1]
-    return {"T": T, "x": np.concatenate([T[:3, 3], rpy_from_R(T[:3, :3])])}
+    return {"T": T, "x": task_rows(robot, np.concatenate([T[:3, 3], rpy_from_R(T[:3, :3])]))}
 
 
 def jacobian_matrix(robot: Robot, q, Ts=None) -> np.ndarray:
@@ -164,9 +180,10 @@ def jdot_qd(robot: Robot, q, qd, Ts=None) -> np.ndarray:
 
 
 def jacobian(robot: Robot, q, qd) -> dict:
-    """``J`` (6 x n, base frame, rows [v; w]) and ``Jdot_qd`` (6)."""
+    """``J`` (the task rows of the 6 x n base-frame Jacobian [v; w]) and ``Jdot_qd`` (its task rows)."""
     Ts = link_transforms(robot, q)
-    return {"J": jacobian_matrix(robot, q, Ts), "Jdot_qd": jdot_qd(robot, q, qd, Ts)}
+    return {"J": task_rows(robot, jacobian_matrix(robot, q, Ts)),
+            "Jdot_qd": task_rows(robot, jdot_qd(robot, q, qd, Ts))}
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,13 +232,14 @@ def cartesian_error(robot: Robot, q, qd, Td, vd) -> dict:
     motion of dT (eq. 10-11, end-effector frame), ``xe_base`` = diag(R_a, R_a) xe (base frame),
     ``xde`` = vd - J q' (eq. 12-13, base frame), ``xd`` = J q' (actual twist)."""
     Td = _mat(Td, (4, 4), "Td")
-    vd = _vec(vd, 6, "vd")
+    vd = _vec(vd, robot.m, "vd")
     Ts = link_transforms(robot, q)
     T = Ts[-1]
     dT = _inv_T(T) @ Td
     xe = differential_motion(dT)
-    xd = jacobian_matrix(robot, q, Ts) @ _vec(qd, robot.n, "qd")
-    return {"T": T, "dT": dT, "xe": xe, "xe_base": _rot6(T[:3, :3], xe), "xde": vd - xd, "xd": xd}
+    xd = task_rows(robot, jacobian_matrix(robot, q, Ts) @ _vec(qd, robot.n, "qd"))
+    return {"T": T, "dT": dT, "xe": task_rows(robot, xe), "xe_base": task_rows(robot, _rot6(T[:3, :3], xe)),
+            "xde": vd - xd, "xd": xd}
 
 
 # Damped least squares: when the smallest singular value sigma_min of J is below
@@ -261,11 +279,11 @@ def controller(robot: Robot, q, qd, Td, vd, A, B, xdd_ff=None) -> dict:
     (the damping used, 0 when J was solved exactly)."""
     err = cartesian_error(robot, q, qd, Td, vd)
     jac = jacobian(robot, q, qd)
-    A = _gain(A, 6, "A")
-    B = _gain(B, 6, "B")
+    A = _gain(A, robot.m, "A")
+    B = _gain(B, robot.m, "B")
     xdd = A @ err["xe_base"] + B @ err["xde"]
     if xdd_ff is not None:
-        xdd = xdd + _vec(xdd_ff, 6, "xdd_ff")
+        xdd = xdd + _vec(xdd_ff, robot.m, "xdd_ff")
     qdd, smin, lam2 = solve_acceleration(jac["J"], xdd - jac["Jdot_qd"])
     return {"qdd": qdd, "xdd": xdd, "xe": err["xe_base"], "xde": err["xde"],
             "sigma_min": np.float64(smin), "lambda2": np.float64(lam2)}
@@ -461,12 +479,21 @@ def force_loop(robot: Robot, q, qd, Td, vd, F, Fd, Rc, S, E, A, B) -> dict:
     """The sensory loop of Fig. 2: the Cartesian error (base frame) and the measured wrench ``F``
     (base frame [force; torque]) are rotated into frame C (orientation ``Rc``), the desired wrench
     ``Fd`` is given in C; :func:`force_loop_terms` gives ``X_es``, ``Xd_es``, ``Xdd_d`` (base) and
-    the joint acceleration ``qdd`` solves J q'' = Xdd_d - J' q' as in :func:`controller`."""
+    the joint acceleration ``qdd`` solves J q'' = Xdd_d - J' q' as in :func:`controller`.
+    For a task of m < 6 rows, ``vd``, ``A``, ``B`` are m-vectors (the other rows of the desired twist
+    are zero), ``F``, ``Fd``, ``S``, ``E`` stay 6-vectors, and X_es, Xd_es, Xdd_d keep the task rows."""
     Rc = _mat(Rc, (3, 3), "Rc")
-    err = cartesian_error(robot, q, qd, Td, vd)
+    Ts = link_transforms(robot, q)
+    R = Ts[-1][:3, :3]
+    xe6 = _rot6(R, differential_motion(_inv_T(Ts[-1]) @ _mat(Td, (4, 4), "Td")))
+    xde6 = task_full6(robot, vd) - jacobian_matrix(robot, q, Ts) @ _vec(qd, robot.n, "qd")
     jac = jacobian(robot, q, qd)
-    out = force_loop_terms(_rot6(Rc.T, err["xe_base"]), _rot6(Rc.T, err["xde"]),
-                           _rot6(Rc.T, _vec(F, 6, "F")), Fd, S, E, Rc, A, B)
+    zero = np.zeros(6)
+    out = force_loop_terms(_rot6(Rc.T, xe6), _rot6(Rc.T, xde6), _rot6(Rc.T, _vec(F, 6, "F")), Fd, S, E, Rc,
+                           zero, zero)
+    for k in ("X_es", "Xd_es"):
+        out[k] = task_rows(robot, out[k])
+    out["Xdd_d"] = _gain(A, robot.m, "A") @ out["X_es"] + _gain(B, robot.m, "B") @ out["Xd_es"]
     qdd, smin, lam2 = solve_acceleration(jac["J"], out["Xdd_d"] - jac["Jdot_qd"])
     out.update(qdd=qdd, sigma_min=np.float64(smin), lambda2=np.float64(lam2))
     return out
@@ -540,7 +567,7 @@ def seraji(robot: Robot, params: dict, state: dict, R, Rd, Rdd, X, Xd, J=None) -
     """:func:`seraji_step` plus the joint torque ``tau`` = J^T F (Seraji eq. 6) when ``J`` is given."""
     out = seraji_step(params, state, R, Rd, Rdd, X, Xd)
     if J is not None:
-        out["tau"] = _mat(J, (6, robot.n), "J").T @ out["F"]
+        out["tau"] = _mat(J, (robot.m, robot.n), "J").T @ out["F"]
     return out
 
 

@@ -15,7 +15,7 @@ from microasm.kernels.kernels import DLS_LAMBDA2, KERNELS, TABLE1, c_zero_patter
 from microasm.kernels.runner import assemble, decode, expected_bits, run_compiled
 from rtl import isa
 
-ROBOTS = ("puma560", "stanford")
+ROBOTS = ("puma560", "stanford", "planar2", "planar3")
 NAMES = tuple(KERNELS)
 SOLVED = {"qdd"}                              # outputs of the damped solve
 DIFFERENCES = {"xe", "xe_base", "X_es"}        # small differences of O(1) poses: scale >= 1
@@ -122,7 +122,7 @@ def test_le_accumulate_structural_zeros():
     """C_iik = 1/2 dM_ii/dq_k is zero for k <= i in every serial arm; the traced le_terms proves it."""
     for rname in ROBOTS:
         z = c_zero_pattern(robot(rname))
-        for i in range(6):
+        for i in range(robot(rname).n):
             for k in range(i + 1):
                 assert (i, i, k) in z and (i, k, i) in z
 

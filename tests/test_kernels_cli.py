@@ -30,7 +30,8 @@ def test_robots(capsys):
     assert rc == 0 and "puma560" in out and "stanford" in out and "RRPRRR" in out
     rc, out, _ = run(capsys, "robots", "--json")
     rows = json.loads(out)
-    assert {r["name"] for r in rows} == {"puma560", "stanford"} and all(r["joints"] == 6 for r in rows)
+    joints = {r["name"]: r["joints"] for r in rows}
+    assert joints == {"puma560": 6, "stanford": 6, "planar2": 2, "planar3": 3}
 
 
 def test_compile_writes_assemblable_file(capsys, tmp_path):

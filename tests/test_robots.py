@@ -19,11 +19,13 @@ PUMA_JM = (200e-6,) * 3 + (33e-6,) * 3
 
 
 def test_builtins_listed_and_load():
-    assert builtin_robots() == ["puma560", "stanford"]
+    assert builtin_robots() == ["puma560", "stanford", "planar2", "planar3"]
     for name in builtin_robots():
         r = load_robot(name)
-        assert r.n == 6 and r.source == f"builtin:{name}"
-        assert r.gravity == (0.0, 0.0, -9.81)
+        assert r.source == f"builtin:{name}"
+    for name in ("puma560", "stanford"):
+        r = load_robot(name)
+        assert r.n == 6 and r.m == 6 and r.gravity == (0.0, 0.0, -9.81)
 
 
 def test_puma560_is_the_issue_table():
@@ -149,4 +151,5 @@ def test_load_from_file_and_errors(tmp_path):
     assert str(exc.value) == f"{tmp_path / 'missing.toml'}: no such file"
     with pytest.raises(RobotError) as exc:
         load_robot("puma")
-    assert str(exc.value) == "unknown robot 'puma' (built-in: puma560, stanford; or give a .toml file)"
+    assert str(exc.value) == ("unknown robot 'puma' (built-in: puma560, stanford, planar2, planar3; "
+                              "or give a .toml file)")

@@ -7,9 +7,12 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["Link", "Robot", "RobotError", "builtin_robots", "exact_cos_sin", "load_robot", "parse_robot"]
+__all__ = ["Link", "Robot", "RobotError", "TASK_AXES", "builtin_robots", "exact_cos_sin", "load_robot",
+           "parse_robot"]
 
-_BUILTINS = ("puma560", "stanford")
+_BUILTINS = ("puma560", "stanford", "planar2", "planar3")
+# the rows of a Cartesian twist [v; w] in the base frame, by the names a description's ``task`` uses
+TASK_AXES = ("x", "y", "z", "rx", "ry", "rz")
 
 
 class RobotError(Exception):
@@ -74,10 +77,16 @@ class Robot:
     gravity: tuple[float, float, float]
     source: str                         # the file it was read from ("builtin:puma560" for built-ins)
     description: str = ""
+    task: tuple[int, ...] = (0, 1, 2, 3, 4, 5)   # the controlled rows of [v; w] (TASK_AXES indices)
 
     @property
     def n(self) -> int:
         return len(self.links)
+
+    @property
+    def m(self) -> int:
+        """The task dimension: the number of controlled Cartesian coordinates."""
+        return len(self.task)
 
 
 def builtin_robots() -> list[str]:
@@ -108,7 +117,7 @@ def load_robot(name_or_path) -> Robot:
 # Parsing and validation
 # --------------------------------------------------------------------------------------------
 
-_TOP_KEYS = {"name", "description", "gravity", "link"}
+_TOP_KEYS = {"name", "description", "gravity", "task", "link"}
 _LINK_KEYS = {"type", "a", "d", "alpha", "theta", "mass", "com", "inertia",
               "Jm", "G", "B", "Tc", "qlim"}
 _LINK_REQUIRED = ("type", "a", "d", "alpha", "mass", "com", "inertia")
@@ -196,7 +205,22 @@ def parse_robot(text: str, file: str = "<robot>", source: str | None = None) -> 
     if not links_data:
         raise ctx.err("no links (expected one [[link]] table per link)")
     links = tuple(_parse_link(_Ctx(file, i + 1), d) for i, d in enumerate(links_data))
-    return Robot(name=name, links=links, gravity=gravity, source=source or file, description=description)
+    task = _parse_task(ctx, data["task"]) if "task" in data else tuple(range(len(TASK_AXES)))
+    return Robot(name=name, links=links, gravity=gravity, source=source or file, description=description,
+                 task=task)
+
+
+def _parse_task(ctx, v):
+    """``task = ["x", "y", "rz"]``: the controlled Cartesian coordinates, in TASK_AXES order."""
+    if _kind(v) != "array" or not v or not all(isinstance(x, str) for x in v):
+        raise ctx.err(f"'task' must be a non-empty array of axis names ({', '.join(TASK_AXES)})")
+    bad = [x for x in v if x not in TASK_AXES]
+    if bad:
+        raise ctx.err(f"'task': unknown axis '{bad[0]}' (axes: {', '.join(TASK_AXES)})")
+    rows = [TASK_AXES.index(x) for x in v]
+    if rows != sorted(set(rows)):
+        raise ctx.err(f"'task' must name each axis once, in the order {', '.join(TASK_AXES)}")
+    return tuple(rows)
 
 
 def _parse_link(ctx, d) -> Link:

@@ -21,7 +21,11 @@ Scheduler (cycle by cycle, one microinstruction per cycle):
   (loads are held back when few registers are free); when an operation or load is blocked for lack
   of registers, a victim (the value whose next use is least urgent) is dropped if it has a memory
   copy (input, constant, earlier spill) or stored to a spill slot otherwise, and reloaded when needed;
-* outputs are stored when ready; constant outputs are placed in the output array's initial data.
+* outputs are stored when ready (an input that is an output as it is, loaded when the memory slot
+  is free); constant outputs are placed in the output array's initial data;
+* an output element stored to the place of an input element (the same symbol and offset, as a
+  linked program's state read and written by one entry) is stored only once every reader of that
+  input element has issued, so no load or reload sees the new value.
 
 The emitted program assembles without diagnostics: the assembler's static checker re-proves every
 timing rule.  Rounding is explicit (``.rne``) so results do not depend on the MODE CSR.
@@ -81,6 +85,10 @@ class CompiledKernel:
     lower_bound: int
     bounds: dict                 # the parts of the lower bound
     stats: dict = field(default_factory=dict)
+    label: str = "start"         # the code label of the first instruction
+    out_init: dict = field(default_factory=dict)     # output symbol -> initial words (constant elements)
+    data_lines: list = field(default_factory=list)   # the constant pool and spill area (.data lines)
+    text_lines: list = field(default_factory=list)   # the .text lines (ending in halt)
 
 
 def _lower(g: Graph, live):
@@ -109,8 +117,13 @@ def _lower(g: Graph, live):
 
 
 def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, header=(),
-                  dmem_depth=isa.DEFAULT_DMEM_DEPTH, ucode_depth=isa.DEFAULT_UCODE_DEPTH) -> CompiledKernel:
+                  dmem_depth=isa.DEFAULT_DMEM_DEPTH, ucode_depth=isa.DEFAULT_UCODE_DEPTH, symbols=None,
+                  label="start", prefix="") -> CompiledKernel:
+    """Compile ``g``.  ``symbols`` maps input and output names to data symbols (default ``in_<name>``
+    and ``out_<name>``; an output may share an input's symbol); ``label`` names the first instruction;
+    ``prefix`` is put before the constant pool's and spill area's symbols (``kconst``, ``spill``)."""
     F = isa.FORMATS[fmt]
+    symbols = {} if symbols is None else symbols
     if not MIN_REGS <= nregs <= isa.NUM_FREGS:
         raise CompileError(f"register count must be {MIN_REGS}..{isa.NUM_FREGS}")
     lat = {u: isa.latency(u, fmt) for u in isa.UNITS}
@@ -142,9 +155,9 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
     out_init = {}
     inputs_layout, outputs_layout = {}, {}
     for iname, shape in g.inputs.items():
-        inputs_layout[iname] = (f"in_{iname}", shape)
+        inputs_layout[iname] = (symbols.get(iname, f"in_{iname}"), shape)
     for oname, (shape, ids) in g.outputs.items():
-        sym = f"out_{oname}"
+        sym = symbols.get(oname, f"out_{oname}")
         outputs_layout[oname] = (sym, shape)
         init = [0] * len(ids)
         for k, n in enumerate(ids):
@@ -157,13 +170,17 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
     const_index = {}
     home = {}
     for n in live:
-        if consumers[n] and g.op[n] == "input":
+        if (consumers[n] or n in stores) and g.op[n] == "input":
             iname, k = g.extra[n]
-            home[n] = (f"in_{iname}", k)
+            home[n] = (inputs_layout[iname][0], k)
         elif consumers[n] and g.op[n] == "const":
             const_index[n] = len(const_index)
-            home[n] = ("kconst", const_index[n])
+            home[n] = (f"{prefix}kconst", const_index[n])
     memvals = set(home)
+    # an output element in the place of an input element waits for that input's readers
+    wait = {place: n for n, place in home.items() if g.op[n] == "input"}
+    wait = {place: wait[place] for node, places in stores.items() for place in places
+            if place in wait and wait[place] != node}
     # heights: latency-weighted longest path from a value's availability to the end of the program
     h_avail = {}
     op_h = {}
@@ -193,13 +210,15 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
               "critical_path": cp}
     lower = isa.PIPELINE_FILL + max(bounds.values())
     refined = isa.PIPELINE_FILL + _release_bound(ops, memvals, stores, h_avail, L_LD, div_interval)
-    fixed_words = sum(int(np.prod(s)) if s else 1 for _, s in inputs_layout.values()) + \
-        sum(len(v) for v in out_init.values()) + len(const_index)
+    in_syms = {sym: int(np.prod(s)) if s else 1 for sym, s in inputs_layout.values()}
+    fixed_words = sum(in_syms.values()) + sum(len(v) for k, v in out_init.items() if k not in in_syms) + \
+        len(const_index)
     if fixed_words > dmem_depth:
         raise CompileError(f"kernel needs {fixed_words} data words; data memory has {dmem_depth}")
     best = None
     for strategy in STRATEGIES:
-        sched = _Scheduler(g, ops, consumers, stores, home, set(memvals), lat, div_interval, nregs, strategy)
+        sched = _Scheduler(g, ops, consumers, stores, home, set(memvals), lat, div_interval, nregs, strategy,
+                           wait, f"{prefix}spill")
         try:
             instrs, sstats = sched.run()
         except CompileError:
@@ -208,14 +227,16 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
             continue
         if best is None or len(instrs) < len(best[1]):
             window, early = strategy
-            label = ("height" if window is None else f"slack {window}") + (", early stores" if early else "")
-            best = (sched, instrs, dict(sstats, strategy=label))
+            how = ("height" if window is None else f"slack {window}") + (", early stores" if early else "")
+            best = (sched, instrs, dict(sstats, strategy=how))
         if len(instrs) + isa.PIPELINE_FILL <= lower * GOOD_ENOUGH:
             break
     sched, instrs, sstats = best
     # ----- data layout and text -----
-    text = _emit(g, name, F, instrs, inputs_layout, outputs_layout, out_init, const_index, sched.spill_size,
-                 header, counts, bounds, lower, max(refined, lower))
+    data_lines = _pool_lines(g, F, const_index, sched.spill_size, prefix)
+    text_lines = _text_lines(instrs, label)
+    text = _emit(name, F, inputs_layout, outputs_layout, out_init, data_lines, text_lines, header, counts,
+                 bounds, lower, max(refined, lower), isa.PIPELINE_FILL + len(instrs))
     words = fixed_words + sched.spill_size
     if words > dmem_depth:
         raise CompileError(f"kernel needs {words} data words; data memory has {dmem_depth}")
@@ -225,7 +246,7 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
                  constants=len(const_index), instructions=len(instrs), data_words=words)
     return CompiledKernel(name=name, fmt=fmt, uasm=text, graph=g, inputs=inputs_layout, outputs=outputs_layout,
                           counts=counts, cycles=isa.PIPELINE_FILL + len(instrs), lower_bound=lower, bounds=bounds,
-                          stats=stats)
+                          stats=stats, label=label, out_init=out_init, data_lines=data_lines, text_lines=text_lines)
 
 
 def _release_bound(ops, memvals, stores, h_avail, L_LD, div_interval):
@@ -262,8 +283,10 @@ def _release_bound(ops, memvals, stores, h_avail, L_LD, div_interval):
 
 
 class _Scheduler:
-    def __init__(self, g, ops, consumers, stores, home, memvals, lat, div_interval, nregs, strategy):
+    def __init__(self, g, ops, consumers, stores, home, memvals, lat, div_interval, nregs, strategy, wait, spill):
         self.g = g
+        self.wait = wait          # (symbol, offset) of a store -> the input node that must be consumed first
+        self.spill = spill        # the spill area's symbol
         self.ops = ops
         self.consumers = consumers
         self.stores = {n: list(v) for n, v in stores.items()}
@@ -358,7 +381,8 @@ class _Scheduler:
                 rem_slot[o.slot] -= self.div_interval if o.unit == "fdiv" else 1
                 slots[o.slot] = _fmt_op(o, dregs, sregs)
             # -- memory slot -----------------------------------------------------------------------
-            store_c = [n for n in self.stores if self.stores[n] and n in reg_of and ready[n] <= t]
+            store_c = [n for n in self.stores if self.stores[n] and n in reg_of and ready[n] <= t
+                       and remaining.get(self.wait.get(self.stores[n][0]), 0) == 0]
             load_c = {}
             for i in frontier:
                 o = ops[i]
@@ -388,6 +412,10 @@ class _Scheduler:
                     mem = ("st", store_c[0])
                 else:
                     blocked = True
+            if mem is None and free:          # an input that is an output as it is: load it to store it
+                copy = [n for n in self.stores if self.stores[n] and n not in reg_of and n in self.home]
+                if copy:
+                    mem = ("ld", min(copy))
             if mem is not None:
                 kind, n = mem
                 if kind == "st":
@@ -424,10 +452,10 @@ class _Scheduler:
                             k = self.spill_size
                             self.spill_size += 1
                         spill_of[v] = k
-                        self.home[v] = ("spill", k)
+                        self.home[v] = (self.spill, k)
                         self.memvals.add(v)
                         r = reg_of.pop(v)
-                        slots["mem"] = f"st f{r}, [spill + {k}]"
+                        slots["mem"] = f"st f{r}, [{self.spill} + {k}]"
                         freed_now.append(r)
                         n_spill_st += 1
             free.update(freed_now)
@@ -460,49 +488,67 @@ def _fmt_op(o, dregs, sregs):
     return f"{o.mnemonic}{sfx} " + ", ".join(regs)
 
 
-def _emit(g, name, F, instrs, inputs_layout, outputs_layout, out_init, const_index, spill_size, header,
-          counts, bounds, lower, refined):
+def _words(label, vals, digits, comment=""):
+    """``.float`` lines of ``vals`` (8 a line), the first labelled."""
+    out = []
+    for k in range(0, len(vals), 8):
+        lab = f"{label}:" if k == 0 else ""
+        body = ", ".join(f"0x{v:0{digits}x}" for v in vals[k:k + 8])
+        out.append(f"{lab:<12}.float {body}" + (f"   ; {comment}" if comment and k == 0 else ""))
+    return out
+
+
+def _pool_lines(g, F, const_index, spill_size, prefix):
+    """The constant pool (``kconst``, hex bit patterns with their values) and the spill area."""
     digits = F.width // 4
-    out = [f"; {line}" for line in header]
-    out.append(f"; kernel {name}: generated by the RAP kernel compiler (microasm.kernels); do not edit")
-    out.append("; operations: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
-    out.append(f"; cycles {isa.PIPELINE_FILL + len(instrs)} (lower bound {lower}: " +
-               ", ".join(f"{k} {v}" for k, v in bounds.items()) + f"; with release times {refined})")
-    out.append(f".format {F.name}")
-    out.append("")
-    out.append(".data")
-
-    def words(label, vals, comment=""):
-        if not vals:
-            return
-        lines = [vals[i:i + 8] for i in range(0, len(vals), 8)]
-        for k, chunk in enumerate(lines):
-            lab = f"{label}:" if k == 0 else ""
-            body = ", ".join(f"0x{v:0{digits}x}" for v in chunk)
-            out.append(f"{lab:<12}.float {body}" + (f"   ; {comment}" if comment and k == 0 else ""))
-
-    for iname, (sym, shape) in inputs_layout.items():
-        size = int(np.prod(shape)) if shape else 1
-        out.append(f"{sym + ':':<12}.space {size}   ; input {iname} {list(shape)}")
-    for oname, (sym, shape) in outputs_layout.items():
-        words(sym, out_init[sym], f"output {oname} {list(shape)}")
-        if not out_init[sym]:
-            out.append(f"{sym + ':':<12}.space 1   ; output {oname} (empty)")
-    by_index = sorted(const_index.items(), key=lambda kv: kv[1])
-    for k, (n, _) in enumerate(by_index):
-        lab = "kconst:" if k == 0 else ""
+    out = []
+    for k, (n, _) in enumerate(sorted(const_index.items(), key=lambda kv: kv[1])):
+        lab = f"{prefix}kconst:" if k == 0 else ""
         out.append(f"{lab:<12}.float 0x{float_to_bits(g.extra[n], F):0{digits}x}   ; [{k}] {g.extra[n]!r}")
     if spill_size:
-        out.append(f"{'spill:':<12}.space {spill_size}")
-    out.append("")
-    out.append(".text")
+        out.append(f"{prefix + 'spill:':<12}.space {spill_size}")
+    return out
+
+
+def _text_lines(instrs, label):
+    """One line per cycle, ``label`` on the first, ``halt`` riding on the last."""
+    out = []
     for k, slots in enumerate(instrs):
         parts = [slots[s] for s in ("add", "mul", "xfn", "mem") if s in slots]
         if k == len(instrs) - 1:
             parts.append("halt")
         line = " | ".join(parts) if parts else "nop"
-        lab = "start:" if k == 0 else ""
+        lab = f"{label}:" if k == 0 else ""
         out.append(f"{lab:<8}{line}")
     if not instrs:
-        out.append("start:  halt")
+        out.append(f"{label}:  halt")
+    return out
+
+
+def _emit(name, F, inputs_layout, outputs_layout, out_init, data_lines, text_lines, header, counts, bounds,
+          lower, refined, cycles):
+    digits = F.width // 4
+    out = [f"; {line}" for line in header]
+    out.append(f"; kernel {name}: generated by the RAP kernel compiler (microasm.kernels); do not edit")
+    out.append("; operations: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    out.append(f"; cycles {cycles} (lower bound {lower}: " +
+               ", ".join(f"{k} {v}" for k, v in bounds.items()) + f"; with release times {refined})")
+    out.append(f".format {F.name}")
+    out.append("")
+    out.append(".data")
+    in_syms = set()
+    for iname, (sym, shape) in inputs_layout.items():
+        size = int(np.prod(shape)) if shape else 1
+        out.append(f"{sym + ':':<12}.space {size}   ; input {iname} {list(shape)}")
+        in_syms.add(sym)
+    for oname, (sym, shape) in outputs_layout.items():
+        if sym in in_syms:
+            continue
+        out.extend(_words(sym, out_init[sym], digits, f"output {oname} {list(shape)}"))
+        if not out_init[sym]:
+            out.append(f"{sym + ':':<12}.space 1   ; output {oname} (empty)")
+    out.extend(data_lines)
+    out.append("")
+    out.append(".text")
+    out.extend(text_lines)
     return "\n".join(out) + "\n"

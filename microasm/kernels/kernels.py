@@ -16,7 +16,7 @@ from .trace import Graph
 
 __all__ = ["KERNELS", "KernelSpec", "build", "compile_kernel", "DLS_LAMBDA2", "input_shapes",
            "TABLE1", "PAPER_TIMES_MS", "PAPER_CLOCK_MHZ",
-           "build_union", "solve_spd", "dls_solve", "c_zero_pattern", "le_terms_traced"]
+           "build_union", "solve_spd", "dls_solve", "c_zero_pattern", "le_terms_traced", "task_rows"]
 
 # Damping of the controller's solve on RAP (see docs/kernels.md): q'' = (J^T J + lambda^2 I)^-1 J^T rhs,
 # by an LDL^T factorisation without pivoting (sound: the matrix is symmetric positive definite).
@@ -48,12 +48,14 @@ class KernelSpec:
 
 
 def input_shapes(robot, name):
+    """Input shapes for ``robot``: n joints, m = ``robot.m`` task coordinates (the Cartesian vectors
+    of the controllers and the rows of J; the force loop's wrench, S and E stay 6-vectors in frame C)."""
     n = robot.n
-    m = 6
-    shapes = {"q": (n,), "qd": (n,), "qdd": (n,), "Td": (4, 4), "vd": (6,), "A": (6,), "B": (6,),
-              "xdd_ff": (6,), "M": (n, n), "C": (n, n, n), "g": (n,), "F": (6,), "Fd": (6,), "Rc": (3, 3),
+    m = robot.m
+    shapes = {"q": (n,), "qd": (n,), "qdd": (n,), "Td": (4, 4), "vd": (m,), "A": (m,), "B": (m,),
+              "xdd_ff": (m,), "M": (n, n), "C": (n, n, n), "g": (n,), "F": (6,), "Fd": (6,), "Rc": (3, 3),
               "S": (6,), "E": (6,), "R": (m,), "Rd": (m,), "Rdd": (m,), "X": (m,), "Xd": (m,), "dt": (),
-              "w_p": (m,), "w_v": (m,), "J": (6, n), "f0": (m,)}
+              "w_p": (m,), "w_v": (m,), "J": (m, n), "f0": (m,)}
     for k in ("Kp0", "Kv0", "C0", "B0", "A0"):
         shapes[k] = (m, m)
     for k in _SERAJI_GAINS:
@@ -81,14 +83,21 @@ def _mv(R, v):
     return [R[i][0] * v[0] + R[i][1] * v[1] + R[i][2] * v[2] for i in range(3)]
 
 
+def task_rows(robot, v):
+    """The task rows (``robot.task``) of a 6-vector or of a 6-row matrix."""
+    return [v[i] for i in robot.task]
+
+
+def _full6(robot, v, fill=0.0):
+    """A task vector (m) placed in the task rows of a 6-vector, ``fill`` elsewhere."""
+    out = [fill] * 6
+    for k, i in enumerate(robot.task):
+        out[i] = v[k]
+    return out
+
+
 def _pose4(T34):
     return [list(row) for row in T34] + [[0.0, 0.0, 0.0, 1.0]]
-
-
-def _kin(robot, g, q, qd):
-    T, x = rs.fk(robot, q, g.ops)
-    J, jdq = rs.jacobian(robot, q, qd, g.ops)
-    return T, x, J, jdq
 
 
 def _error(robot, g, q, qd, Td, vd):
@@ -125,7 +134,7 @@ def solve_spd(N, b):
 
 
 def dls_solve(J, rhs, lam2=DLS_LAMBDA2):
-    """q'' = (J^T J + lambda^2 I)^-1 J^T rhs (J: 6 rows of n)."""
+    """q'' = (J^T J + lambda^2 I)^-1 J^T rhs (J: m rows of n)."""
     m, n = len(J), len(J[0])
     N = [[sum(J[k][i] * J[k][j] for k in range(m)) + (lam2 if i == j else 0.0) for j in range(n)]
          for i in range(n)]
@@ -139,36 +148,39 @@ def dls_solve(J, rhs, lam2=DLS_LAMBDA2):
 
 def _k_fk(robot, g, inp, opt):
     T, x = rs.fk(robot, inp["q"], g.ops)
-    return {"T": _pose4(T), "x": x}
+    return {"T": _pose4(T), "x": task_rows(robot, x)}
 
 
 def _k_kinematics(robot, g, inp, opt):
     T, x = rs.fk(robot, inp["q"], g.ops)
     J, jdq = rs.jacobian(robot, inp["q"], inp["qd"], g.ops)
-    return {"T": _pose4(T), "x": x, "J": J, "Jdot_qd": jdq}
+    return {"T": _pose4(T), "x": task_rows(robot, x), "J": task_rows(robot, J), "Jdot_qd": task_rows(robot, jdq)}
 
 
 def _k_jacobian(robot, g, inp, opt):
     J, jdq = rs.jacobian(robot, inp["q"], inp["qd"], g.ops)
-    return {"J": J, "Jdot_qd": jdq}
+    return {"J": task_rows(robot, J), "Jdot_qd": task_rows(robot, jdq)}
 
 
 def _k_cartesian_error(robot, g, inp, opt):
     q, qd = inp["q"], inp["qd"]
-    T, Td34, J, _, xe, xe_base, xde = _error(robot, g, q, qd, inp["Td"], inp["vd"])
+    T, Td34, J, _, xe, xe_base, xde = _error(robot, g, q, qd, inp["Td"], _full6(robot, inp["vd"]))
     R = [row[:3] for row in T]
     Rd = [row[:3] for row in Td34]
     dR = [[sum(R[k][i] * Rd[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
     dp = _mtv(R, [Td34[k][3] - T[k][3] for k in range(3)])
     dT = [dR[i] + [dp[i]] for i in range(3)] + [[0.0, 0.0, 0.0, 1.0]]
-    xd = [sum(J[k][j] * qd[j] for j in range(robot.n)) for k in range(6)]
-    return {"T": _pose4(T), "dT": dT, "xe": xe, "xe_base": xe_base, "xde": xde, "xd": xd}
+    xd = [sum(J[k][j] * qd[j] for j in range(robot.n)) for k in robot.task]
+    return {"T": _pose4(T), "dT": dT, "xe": task_rows(robot, xe), "xe_base": task_rows(robot, xe_base),
+            "xde": task_rows(robot, xde), "xd": xd}
 
 
-def _error_base(robot, g, q, qd, Td, vd):
+def _error_base(robot, g, q, qd, Td, vd, rows=None):
     """(J, J' q', x_e in the base frame, x'_e) without forming dT: the base-frame differential motion
     diag(R, R) x_e of eq. 10-11 is (p_d - p, vee(skew(R_d R^T))) exactly (R skew(R^T R_d) R^T =
-    skew(R_d R^T)), which saves 36 multiplications over rotating the end-effector-frame x_e."""
+    skew(R_d R^T)), which saves 36 multiplications over rotating the end-effector-frame x_e.  ``vd``
+    and the results are the ``rows`` of the 6-vectors (default the robot's task rows)."""
+    rows = robot.task if rows is None else rows
     T, _ = rs.fk(robot, q, g.ops)
     J, jdq = rs.jacobian(robot, q, qd, g.ops)
     R = [row[:3] for row in T]
@@ -176,21 +188,24 @@ def _error_base(robot, g, q, qd, Td, vd):
 
     def e(i, j):                 # (R_d R^T)_ij
         return Rd[i][0] * R[j][0] + Rd[i][1] * R[j][1] + Rd[i][2] * R[j][2]
-    rot = [0.5 * (e(2, 1) - e(1, 2)), 0.5 * (e(0, 2) - e(2, 0)), 0.5 * (e(1, 0) - e(0, 1))]
-    xe_base = [Td[k][3] - T[k][3] for k in range(3)] + rot
+    rot = [(0.5, 2, 1, 1, 2), (0.5, 0, 2, 2, 0), (0.5, 1, 0, 0, 1)]
     n = len(qd)
-    xde = [vd[k] - sum(J[k][j] * qd[j] for j in range(n)) for k in range(6)]
-    return J, jdq, xe_base, xde
+    ang = {i: rot[i - 3][0] * (e(*rot[i - 3][1:3]) - e(*rot[i - 3][3:])) for i in rows if i >= 3}
+    pos = {i: Td[i][3] - T[i][3] for i in rows if i < 3}
+    xe_base = [pos[i] if i < 3 else ang[i] for i in rows]
+    xde = [vd[k] - sum(J[i][j] * qd[j] for j in range(n)) for k, i in enumerate(rows)]
+    return [J[i] for i in rows], [jdq[i] for i in rows], xe_base, xde
 
 
 def _k_controller(robot, g, inp, opt):
     q, qd = inp["q"], inp["qd"]
     J, jdq, xe_base, xde = _error_base(robot, g, q, qd, inp["Td"], inp["vd"])
     A, B = inp["A"], inp["B"]
-    xdd = [A[k] * xe_base[k] + B[k] * xde[k] for k in range(6)]
+    m = robot.m
+    xdd = [A[k] * xe_base[k] + B[k] * xde[k] for k in range(m)]
     if "xdd_ff" in inp:
-        xdd = [xdd[k] + inp["xdd_ff"][k] for k in range(6)]
-    rhs = [xdd[k] - jdq[k] for k in range(6)]
+        xdd = [xdd[k] + inp["xdd_ff"][k] for k in range(m)]
+    rhs = [xdd[k] - jdq[k] for k in range(m)]
     return {"qdd": dls_solve(J, rhs), "xdd": xdd, "xe": xe_base, "xde": xde, "lambda2": DLS_LAMBDA2, "_rhs": rhs}
 
 
@@ -261,8 +276,10 @@ def _k_le_accumulate(robot, g, inp, opt):
 
 
 def _k_force_loop(robot, g, inp, opt):
+    """Eq. 23-28 with the compliance frame's 6-vectors (F, Fd, S, E); for a task of m < 6 rows the
+    desired twist's other rows are zero and X_es, X'_es, Xdd_d and the solve keep the task rows."""
     q, qd = inp["q"], inp["qd"]
-    J, jdq, xe_base, xde = _error_base(robot, g, q, qd, inp["Td"], inp["vd"])
+    J, jdq, xe_base, xde = _error_base(robot, g, q, qd, inp["Td"], _full6(robot, inp["vd"]), range(6))
     Rc = inp["Rc"]
     S, E, A, B = inp["S"], inp["E"], inp["A"], inp["B"]
 
@@ -274,10 +291,11 @@ def _k_force_loop(robot, g, inp, opt):
     xe_c, xde_c, F_c = to_c(xe_base), to_c(xde), to_c(inp["F"])
     Fd = inp["Fd"]
     dxf = [S[k] * (Fd[k] - F_c[k]) / E[k] for k in range(6)]
-    xes = to_base([dxf[k] + (1.0 - S[k]) * xe_c[k] for k in range(6)])
-    xdes = to_base([(1.0 - S[k]) * xde_c[k] for k in range(6)])
-    xdd = [A[k] * xes[k] + B[k] * xdes[k] for k in range(6)]
-    qdd = dls_solve(J, [xdd[k] - jdq[k] for k in range(6)])
+    xes = task_rows(robot, to_base([dxf[k] + (1.0 - S[k]) * xe_c[k] for k in range(6)]))
+    xdes = task_rows(robot, to_base([(1.0 - S[k]) * xde_c[k] for k in range(6)]))
+    m = robot.m
+    xdd = [A[k] * xes[k] + B[k] * xdes[k] for k in range(m)]
+    qdd = dls_solve(task_rows(robot, J), [xdd[k] - jdq[i] for k, i in enumerate(robot.task)])
     return {"dX_F": dxf, "X_es": xes, "Xd_es": xdes, "Xdd_d": xdd, "qdd": qdd, "lambda2": DLS_LAMBDA2}
 
 
@@ -318,7 +336,7 @@ def _seraji_step(p, state, R, Rd, Rdd, X, Xd):
 
 
 def _k_seraji(robot, g, inp, opt):
-    m = 6
+    m = robot.m
     p = {k: inp[k] for k in ("dt", "w_p", "w_v") + _SERAJI_GAINS}
     for k in ("f0", "Kp0", "Kv0", "C0", "B0", "A0"):
         if k in inp:
@@ -333,7 +351,7 @@ def _k_seraji(robot, g, inp, opt):
     out = {"F": F}
     if "J" in inp:
         J = inp["J"]
-        out["tau"] = [sum(J[k][i] * F[k] for k in range(6)) for i in range(robot.n)]
+        out["tau"] = [sum(J[k][i] * F[k] for k in range(m)) for i in range(robot.n)]
     out.update(gains)
     out.update(new)
     return out
@@ -443,7 +461,7 @@ def sample_inputs(name, robot, rng, min_sigma=0.05):
             for i, link in enumerate(robot.links):
                 lo, hi = link.qlim if link.qlim else ((-1.5, 1.5) if link.revolute else (0.3, 1.2))
                 q[i] = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
-            J = ref.jacobian_matrix(robot, q)
+            J = ref.jacobian_matrix(robot, q)[list(robot.task)]
             if np.linalg.svd(J, compute_uv=False)[-1] >= min_sigma:
                 return q
 
@@ -454,8 +472,9 @@ def sample_inputs(name, robot, rng, min_sigma=0.05):
     Td = T.copy()
     Td[:3, :3] = T[:3, :3] @ ref.R_from_rpy(rng.uniform(-0.05, 0.05, 3))
     Td[:3, 3] += rng.uniform(-0.02, 0.02, 3)
-    out = {"q": q, "qd": qd, "qdd": qdd, "Td": Td, "vd": rng.uniform(-0.2, 0.2, 6),
-           "A": rng.uniform(10, 50, 6), "B": rng.uniform(5, 15, 6)}
+    m = robot.m
+    out = {"q": q, "qd": qd, "qdd": qdd, "Td": Td, "vd": rng.uniform(-0.2, 0.2, m),
+           "A": rng.uniform(10, 50, m), "B": rng.uniform(5, 15, m)}
     if name == "le_accumulate":
         t = ref.le_terms(robot, q)
         out.update(M=t["M"], C=t["C"], g=t["g"])
@@ -464,11 +483,10 @@ def sample_inputs(name, robot, rng, min_sigma=0.05):
                    Rc=ref.R_from_rpy(rng.uniform(-1, 1, 3)), S=rng.integers(0, 2, 6).astype(float),
                    E=rng.uniform(100, 1000, 6))
     if name == "seraji":
-        m = 6
         for k in ("R", "Rd", "Rdd", "X", "Xd"):
             out[k] = rng.uniform(-1, 1, m)
         out.update(dt=np.float64(1e-3), w_p=rng.uniform(1, 10, m), w_v=rng.uniform(0.5, 2, m),
-                   J=ref.jacobian_matrix(robot, q))
+                   J=ref.jacobian_matrix(robot, q)[list(robot.task)])
         for k in _SERAJI_GAINS:
             out[k] = np.float64(rng.uniform(0.1, 5))
         for k in _SERAJI_STATE:
