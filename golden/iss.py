@@ -163,9 +163,12 @@ class ISS:
         self.lat_load = lat["load"]
 
     def run(self, *, rounding=RoundingMode.RNE, ftz=False, cycle_limit=0, start_pc=None, dmem=None,
-            max_cycles=None) -> RunResult:
+            max_cycles=None, resume=None) -> RunResult:
         """Run to halt.  ``max_cycles`` (a simulator guard, default 10 million) raises
-        RuntimeError; ``cycle_limit`` is the architectural CYCLE_LIMIT CSR."""
+        RuntimeError; ``cycle_limit`` is the architectural CYCLE_LIMIT CSR.  ``resume`` (the
+        :class:`RunResult` of an earlier run) starts from its registers (f-registers, address
+        and stride registers, Z/N, fcc) as the hardware does: START clears only the flags,
+        the cycle counter and the stacks.  Without it the registers start at zero (after reset)."""
         prog = self.prog
         nprog = len(prog)
         depth = self.depth
@@ -174,11 +177,14 @@ class ISS:
             else list(dmem) + [0] * (self.dmem_depth - len(dmem))
         rounding = RoundingMode(rounding)
         rms = [rounding] + [RoundingMode(i) for i in range(4)] + [rounding] * 3   # RM field -> mode
-        regs = [0] * isa.NUM_FREGS
-        ar = [0] * isa.NUM_AREGS
-        st = [0] * isa.NUM_AREGS
-        zf = nf = False
-        fcc = False
+        if resume is None:
+            regs = [0] * isa.NUM_FREGS
+            ar = [0] * isa.NUM_AREGS
+            st = [0] * isa.NUM_AREGS
+            zf = nf = fcc = False
+        else:
+            regs, ar, st = list(resume.fregs), list(resume.aregs), list(resume.strides)
+            zf, nf, fcc = bool(resume.zflag), bool(resume.nflag), bool(resume.fcc)
         flags = 0
         pending = {}            # land cycle -> list of (order, reg, value, flags)
         last_land = 0

@@ -1,0 +1,668 @@
+"""Host sessions: load one RAP program image once, then call its entry points again and again, the
+way a robot controller's host uses RAP every sampling period.
+
+```python
+from microasm.host import Session, SessionFault
+with Session(image, engine="verilator", rounding="rne", ftz=False, cycle_limit=0) as s:
+    s.write("gain", [2.0, 3.0])                      # floats, encoded in the image's format
+    r = s.call("period", inputs={"q": q}, outputs=["tau"])
+    r.outputs["tau"], r.bits["tau"], r.cycles, r.halt_reason, r.flags
+    s.read("state")                                  # data memory persists across calls
+```
+
+``image`` is a :class:`microasm.image.Image`; entry points are its text (code) labels, inputs and
+outputs its data symbols (a symbol is read and written whole, ``symbol.size`` words).  ``call``
+writes the inputs, starts RAP at the entry, waits for ``done`` and reads the outputs; a halt
+reason other than HALT (a CYCLE_LIMIT, a stack fault, ...) raises :class:`SessionFault` naming
+the entry and the reason, and the session stays usable.  A run that is not done within
+``max_cycles`` (the host's budget, not the CYCLE_LIMIT CSR) is aborted through CTRL.ABORT and
+raises :class:`SessionFault` with halt reason ABORT.
+
+Engines
+-------
+* ``iss`` — one :class:`golden.iss.ISS` (the image predecoded once) with its data memory and its
+  registers kept across calls; cycles and results exactly as ``microasm run``.  The host budget
+  stops the run at ``max_cycles`` as an abort would (reported as ABORT).
+* ``amaranth`` — one Amaranth simulation kept alive across calls: its testbench serves a queue of
+  bus-operation batches, and ``call`` advances the simulation until its batch is answered.
+* ``verilator`` — one process of the interactive harness ``rtl/sim/rap_host.cpp`` (Verilog of
+  :func:`microasm.engines.sim_top`, built once and cached by content) alive across calls; one
+  ``call`` is one pipe round trip.  ``vcd=PATH`` switches its tracing on (one executable, built
+  with ``--trace``, serves traced and untraced sessions).  A crashed or silent harness raises
+  :class:`microasm.engines.EngineError` with the tail of its stderr, never hangs (``timeout``).
+
+On the bus engines the session does only what a host can do over the bus of ``docs/core.md``:
+writes of the microcode and data windows, CSR writes (MODE, START_PC, CYCLE_LIMIT, CTRL.START /
+ABORT / CLEAR) and reads (STATUS, CYCLES, FLAGS, HALT_PC), data-window reads; every address comes
+from ``rtl.isa`` (``HOST_REGION``, ``CSR``).  The hardware keeps its registers across STARTs, so
+the ISS session does too (``golden.iss.ISS.run(resume=...)``): the engines agree bit for bit and
+cycle for cycle call after call, even for programs that read a register before writing it.
+
+Transports (the ``serial`` hook)
+--------------------------------
+The bus engines share all of the session logic and differ only in a :class:`BusTransport`:
+an object with ``execute(ops) -> answers`` for a batch of bus operations
+
+* ``("w", addr, value)`` write one word; ``("W", addr, stride, values)`` burst write
+  (``values[i]`` at ``addr + i*stride``);
+* ``("r", addr)`` read one word -> int; ``("R", addr, stride, n)`` burst read -> list of ints;
+* ``("g", n)`` clock until ``done`` or ``n`` cycles -> ``(done, cycles_clocked)``;
+
+answers in order, one per reading op (``r``, ``R``, ``g``); ``zeroed`` says whether the memories
+are known to hold zeros (a fresh simulator: the loader then skips zero lanes).  A UART bridge to
+an FPGA is one more class: encode the batch as frames, send them in one write, decode the
+answers (``g`` on hardware is "poll STATUS.done at most n times").  Pass it as
+``Session(image, engine=my_transport)``.  :class:`PipeTransport` is the Verilator one: text
+lines over the harness's stdin/stdout (the protocol is documented in ``rtl/sim/rap_host.cpp``).
+"""
+
+import os
+import select
+import signal
+import subprocess
+import tempfile
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rtl import isa
+from rtl.isa import CSR, HaltReason, RoundingMode
+
+from .engines import DEFAULT_MAX_CYCLES, EngineError, verilog_text
+
+__all__ = ["Session", "SessionFault", "CallResult", "BusTransport", "PipeTransport", "AmaranthTransport",
+           "ENGINES", "host_executable"]
+
+ENGINES = ("iss", "amaranth", "verilator")
+DEFAULT_TIMEOUT = 120.0          # seconds without an answer from a harness process
+UCODE_LANES = (isa.WORD_BITS + 31) // 32
+CSR_BASE = isa.HOST_REGION["csr"][0]
+DMEM_BASE = isa.HOST_REGION["dmem"][0]
+UCODE_BASE = isa.HOST_REGION["ucode"][0]
+# CTRL and STATUS bits (docs/core.md, the CSR table of rtl/isa.py)
+CTRL_START, CTRL_ABORT, CTRL_CLEAR = 1, 2, 4
+STATUS_DONE, STATUS_REASON_SHIFT, STATUS_START_IGNORED = 2, 4, 0x100
+ABORT_DRAIN = 1000               # cycles allowed for the drain after CTRL.ABORT
+
+
+class SessionFault(RuntimeError):
+    """A call that did not end in HALT: ``entry``, ``halt_reason``, ``halt_pc``, ``cycles``,
+    ``flags``.  The session stays usable (data memory holds what the run stored)."""
+
+    def __init__(self, entry, halt_reason, halt_pc, cycles, flags, detail=""):
+        self.entry, self.halt_reason, self.halt_pc = entry, HaltReason(halt_reason), halt_pc
+        self.cycles, self.flags = cycles, flags
+        super().__init__(f"call '{entry}': {detail}halted with {self.halt_reason.name} at pc {halt_pc} "
+                         f"after {cycles} cycles")
+
+
+@dataclass
+class CallResult:
+    outputs: dict                # name -> float64 ndarray (decoded)
+    bits: dict                   # name -> uint64 ndarray (raw bit patterns)
+    cycles: int
+    halt_reason: HaltReason
+    halt_pc: int
+    flags: int
+
+
+@dataclass
+class _Halt:
+    cycles: int
+    reason: HaltReason
+    halt_pc: int
+    flags: int
+    budget_hit: bool = False
+
+
+# --------------------------------------------------------------------------------------------
+# Encoding
+# --------------------------------------------------------------------------------------------
+
+def encode(values, fmt, what="value"):
+    """Floats -> uint64 bit patterns of ``fmt`` (binary32: round to nearest even)."""
+    a = np.asarray(values, dtype=np.float64).ravel()
+    if fmt.width == 64:
+        return a.view(np.uint64).copy()
+    with np.errstate(over="ignore"):
+        f = a.astype(np.float32)
+    bad = np.isfinite(a) & ~np.isfinite(f)
+    if bad.any():
+        raise ValueError(f"{what}: {a[bad][0]!r} overflows {fmt.name}")
+    return f.view(np.uint32).astype(np.uint64)
+
+
+def decode(bits, fmt):
+    """uint64 bit patterns of ``fmt`` -> float64."""
+    b = np.asarray(bits, dtype=np.uint64)
+    if fmt.width == 64:
+        return b.view(np.float64).copy()
+    return (b & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.float32).astype(np.float64)
+
+
+def _rounding(rounding):
+    if isinstance(rounding, str):
+        try:
+            return RoundingMode[rounding.upper()]
+        except KeyError:
+            raise ValueError(f"Session: unknown rounding mode {rounding!r} "
+                             f"(choose from {', '.join(m.name.lower() for m in RoundingMode)})") from None
+    return RoundingMode(rounding)
+
+
+# --------------------------------------------------------------------------------------------
+# Bus transports
+# --------------------------------------------------------------------------------------------
+
+class BusTransport:
+    """Bus operations on one RAP (see the module docstring).  Subclasses implement
+    :meth:`execute` and :meth:`close`; the rest are conveniences."""
+
+    zeroed = False           # memories known to hold zeros (a fresh simulator)
+    name = "bus"
+
+    def execute(self, ops):
+        raise NotImplementedError
+
+    def close(self):
+        pass
+
+    def stats(self):
+        """Counters: ``total_cycles`` (every clocked cycle), ``run_cycles`` (cycles clocked by g)."""
+        return {}
+
+    def write(self, addr, value):
+        self.execute([("w", addr, value)])
+
+    def read(self, addr):
+        return self.execute([("r", addr)])[0]
+
+
+def _answers(op):
+    return op[0] in "rRg"
+
+
+class PipeTransport(BusTransport):
+    """The text protocol of ``rtl/sim/rap_host.cpp`` over a child process's stdin/stdout.  Every
+    wait is bounded by ``timeout`` seconds without progress; a child that exits, crashes or
+    goes silent raises :class:`EngineError` with the tail of its stderr (the child is killed)."""
+
+    zeroed = True
+    name = "verilator"
+
+    def __init__(self, argv, timeout=DEFAULT_TIMEOUT):
+        self.timeout = timeout
+        self._err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen([str(a) for a in argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=self._err, bufsize=0)
+        self._buf = b""
+        self._dead = None
+
+    def execute(self, ops):
+        lines = []
+        for op in ops:
+            kind = op[0]
+            if kind == "w":
+                lines.append(f"w {op[1]:x} {op[2]:x}")
+            elif kind == "W":
+                lines.append(f"W {op[1]:x} {op[2]:x} {len(op[3]):x} " + " ".join(format(int(v), "x") for v in op[3]))
+            elif kind == "r":
+                lines.append(f"r {op[1]:x}")
+            elif kind == "R":
+                lines.append(f"R {op[1]:x} {op[2]:x} {op[3]:x}")
+            elif kind == "g":
+                lines.append(f"g {op[1]:x}")
+            else:
+                raise ValueError(f"PipeTransport: unknown bus operation {kind!r}")
+        want = sum(1 for op in ops if _answers(op))
+        got = self._exchange(("\n".join(lines) + "\n").encode(), want)
+        out = []
+        for op, line in zip((op for op in ops if _answers(op)), got):
+            if line.startswith("e"):
+                self._fail(f"rejected a command: {line[1:].strip()}")
+            if op[0] == "r":
+                out.append(int(line, 16))
+            elif op[0] == "R":
+                vals = [int(t, 16) for t in line.split()]
+                if len(vals) != op[3]:
+                    self._fail(f"answered {len(vals)} words to a burst read of {op[3]}")
+                out.append(vals)
+            else:
+                tag, k = line.split()
+                out.append((tag == "d", int(k, 16)))
+        return out
+
+    def _exchange(self, data, want):
+        if self._dead:
+            raise EngineError(self._dead)
+        out_fd, in_fd = self.proc.stdout.fileno(), self.proc.stdin.fileno()
+        lines = []
+        last = time.monotonic()
+        while data or len(lines) < want:
+            wfds = [in_fd] if data else []
+            r, w, _ = select.select([out_fd], wfds, [], 0.5)
+            if w:
+                try:
+                    n = os.write(in_fd, data[:1 << 16])
+                except (BrokenPipeError, ConnectionResetError):
+                    self._fail("closed its input")
+                data = data[n:]
+                last = time.monotonic()
+            if r:
+                chunk = os.read(out_fd, 1 << 20)
+                if not chunk:
+                    self._fail("exited")
+                self._buf += chunk
+                *done, self._buf = self._buf.split(b"\n")
+                lines += [x.decode() for x in done]
+                last = time.monotonic()
+            if not r and not w:
+                if self.proc.poll() is not None:
+                    self._fail("exited")
+                if time.monotonic() - last > self.timeout:
+                    self._fail(f"gave no answer within {self.timeout:g} s")
+        if len(lines) > want:
+            self._fail(f"answered {len(lines)} lines, {want} expected")
+        return lines
+
+    def _fail(self, what):
+        if self.proc.poll() is None:
+            self.proc.kill()
+        code = self.proc.wait()
+        status = f"signal {signal.Signals(-code).name}" if code < 0 else f"status {code}"
+        self._err.seek(0)
+        tail = self._err.read()[-2000:].decode(errors="replace").strip()
+        self._dead = f"{self.name} harness {what} (exit {status})" + (f"; stderr: {tail}" if tail else "")
+        raise EngineError(self._dead)
+
+    def stats(self):
+        line = self._exchange(b"s\n", 1)[0].split()
+        return {"total_cycles": int(line[1], 16), "run_cycles": int(line[2], 16)}
+
+    def close(self):
+        if self.proc.poll() is None:
+            try:
+                self.proc.stdin.write(b"q\n")
+                self.proc.stdin.close()
+                self.proc.wait(timeout=self.timeout)
+            except (BrokenPipeError, OSError, subprocess.TimeoutExpired):
+                self.proc.kill()
+                self.proc.wait()
+        self.proc.stdout.close()
+        self._err.close()
+
+
+def _host_source():
+    import rtl
+    return (Path(rtl.__file__).resolve().parent / "sim" / "rap_host.cpp").read_text()
+
+
+def host_executable(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
+    """The interactive harness for one RAP configuration, built with tracing support (switched on
+    at run time by ``--vcd``); cached by content."""
+    from rtl.sim.verilator import build_executable
+
+    from .engines import CFLAGS
+    fmt = isa.FORMATS[fmt] if isinstance(fmt, str) else fmt
+    text = verilog_text(fmt, ucode_depth, dmem_depth, sim=True)
+    return build_executable(f"rap-host-{fmt.short}-u{ucode_depth}-d{dmem_depth}", {"rap.v": text}, "rap",
+                            _host_source(), cflags=CFLAGS, verilator_flags=("--trace",))
+
+
+class AmaranthTransport(BusTransport):
+    """One Amaranth simulation of the RAP, alive across calls: an async testbench serves batches
+    of bus operations from a queue, and :meth:`execute` advances the simulation until its batch
+    is answered (between batches the bus idles for one cycle)."""
+
+    zeroed = True
+    name = "amaranth"
+
+    def __init__(self, fmt, ucode_depth, dmem_depth, vcd=None):
+        from contextlib import ExitStack
+
+        from amaranth.hdl import ClockDomain, Module
+        from amaranth.sim import Simulator
+
+        from rtl.core import RAP
+
+        from .engines import gtkw_traces
+        self.dut = dut = RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth)
+        top = Module()
+        top.domains.sync = ClockDomain("sync")
+        top.submodules.rap = dut
+        self._queue = deque()
+        self._counts = {"total_cycles": 0, "run_cycles": 0}
+        self.sim = Simulator(top)
+        self.sim.add_clock(1e-8, domain="sync")
+        self.sim.add_testbench(self._serve)
+        self._stack = ExitStack()
+        if vcd is not None:
+            vcd = Path(vcd)
+            vcd.parent.mkdir(parents=True, exist_ok=True)
+            self._stack.enter_context(self.sim.write_vcd(str(vcd), str(vcd.with_suffix(".gtkw")),
+                                                         traces=gtkw_traces(dut)))
+
+    async def _serve(self, ctx):
+        dut, counts = self.dut, self._counts
+
+        async def tick():
+            await ctx.tick()
+            counts["total_cycles"] += 1
+
+        while True:
+            if not self._queue:
+                await tick()
+                continue
+            job = self._queue.popleft()
+            for op in job["ops"]:
+                kind = op[0]
+                if kind in "wW":
+                    addr, stride, vals = (op[1], 0, [op[2]]) if kind == "w" else op[1:]
+                    ctx.set(dut.bus_we, 1)
+                    for i, v in enumerate(vals):
+                        ctx.set(dut.bus_addr, addr + i * stride)
+                        ctx.set(dut.bus_wdata, int(v))
+                        await tick()
+                    ctx.set(dut.bus_we, 0)
+                elif kind in "rR":
+                    addr, stride, n = (op[1], 0, 1) if kind == "r" else op[1:]
+                    vals = []
+                    ctx.set(dut.bus_re, 1)
+                    for i in range(n):
+                        ctx.set(dut.bus_addr, addr + i * stride)
+                        await tick()
+                        vals.append(ctx.get(dut.bus_rdata))
+                    ctx.set(dut.bus_re, 0)
+                    job["answers"].append(vals[0] if kind == "r" else vals)
+                elif kind == "g":
+                    k = 0
+                    while not ctx.get(dut.done) and k < op[1]:
+                        await tick()
+                        k += 1
+                    counts["run_cycles"] += k
+                    job["answers"].append((bool(ctx.get(dut.done)), k))
+                else:
+                    job["error"] = f"unknown bus operation {kind!r}"
+                    break
+            job["done"] = True
+
+    def execute(self, ops):
+        job = {"ops": list(ops), "answers": [], "done": False}
+        self._queue.append(job)
+        while not job["done"]:
+            self.sim.advance()
+        if "error" in job:
+            raise ValueError(f"AmaranthTransport: {job['error']}")
+        return job["answers"]
+
+    def stats(self):
+        return dict(self._counts)
+
+    def close(self):
+        self._stack.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Back ends: the ISS, and any bus transport
+# --------------------------------------------------------------------------------------------
+
+class _IssBackend:
+    name = "iss"
+
+    def __init__(self, image, rounding, ftz):
+        from golden.iss import ISS
+        self.iss = ISS(image)
+        self.rounding, self.ftz = rounding, ftz
+        self.dmem = list(image.data) + [0] * (image.dmem_depth - len(image.data))
+        self.state = None          # registers after the last run (None: after reset, zeros)
+        self.cycles_run = 0
+
+    def write(self, addr, words):
+        self.dmem[addr:addr + len(words)] = [int(w) for w in words]
+
+    def read(self, addr, n):
+        return self.dmem[addr:addr + n]
+
+    def call(self, writes, pc, limit, max_cycles, reads):
+        for addr, words in writes:
+            self.write(addr, words)
+        # the host budget stops the run as CTRL.ABORT would: nothing issues from that cycle on
+        budget = max_cycles < (1 << 32) and (not limit or max_cycles < limit)
+        res = self.iss.run(rounding=self.rounding, ftz=self.ftz, cycle_limit=max_cycles if budget else limit,
+                           start_pc=pc, dmem=self.dmem, max_cycles=max_cycles + 1, resume=self.state)
+        self.dmem, self.state = res.dmem, res
+        self.cycles_run += res.cycles
+        reason = res.halt_reason
+        hit = budget and reason == HaltReason.CYCLE_LIMIT
+        halt = _Halt(res.cycles, HaltReason.ABORT if hit else reason, res.halt_pc, res.flags, hit)
+        return halt, [self.read(a, n) for a, n in reads]
+
+    def stats(self):
+        return {"run_cycles": self.cycles_run}
+
+    def close(self):
+        pass
+
+
+class _BusBackend:
+    """Session operations as host-bus transfers (data words are split into 32-bit lanes)."""
+
+    def __init__(self, transport, image, mode, limit):
+        self.t = transport
+        self.name = transport.name
+        self.lanes = image.fmt.width // 32
+        self.limit = None
+        self._load(image, mode, limit)
+
+    def _load(self, image, mode, limit):
+        zeroed = self.t.zeroed
+        ops = []
+        for a, word in enumerate(image.ucode):
+            lanes = [(word >> (32 * k)) & 0xFFFFFFFF for k in range(UCODE_LANES)]
+            if any(lanes) or not zeroed:
+                ops.append(("W", UCODE_BASE | (a << 3), 1, lanes))
+        for a, word in enumerate(image.data):
+            if word or not zeroed:
+                ops.append(self._dwrite(a, [word]))
+        ops += [("w", CSR_BASE | CSR.CTRL, CTRL_CLEAR), ("w", CSR_BASE | CSR.MODE, mode)]
+        self.t.execute(ops + self._limit_ops(limit))
+
+    def _limit_ops(self, limit):
+        if limit == self.limit:
+            return []
+        self.limit = limit
+        return [("w", CSR_BASE | CSR.CYCLE_LIMIT, limit)]
+
+    def _dwrite(self, addr, words):
+        vals = [(int(w) >> (32 * k)) & 0xFFFFFFFF for w in words for k in range(self.lanes)]
+        return ("W", DMEM_BASE | (addr << 1), 2 // self.lanes, vals)
+
+    def _dread(self, addr, n):
+        return ("R", DMEM_BASE | (addr << 1), 2 // self.lanes, n * self.lanes)
+
+    def _join(self, vals):
+        L = self.lanes
+        return [sum(vals[i + k] << (32 * k) for k in range(L)) for i in range(0, len(vals), L)]
+
+    def write(self, addr, words):
+        self.t.execute([self._dwrite(addr, words)])
+
+    def read(self, addr, n):
+        return self._join(self.t.execute([self._dread(addr, n)])[0])
+
+    _STATUS_READS = (CSR.STATUS, CSR.CYCLES, CSR.HALT_PC, CSR.FLAGS)
+
+    def _status_ops(self):
+        return [("r", CSR_BASE | c) for c in self._STATUS_READS]
+
+    def _halt(self, vals, budget_hit=False):
+        status, cycles, halt_pc, flags = vals
+        if status & STATUS_START_IGNORED:
+            raise EngineError(f"{self.name}: START was ignored (the core was busy)")
+        return _Halt(cycles, HaltReason((status >> STATUS_REASON_SHIFT) & 0xF), halt_pc, flags, budget_hit)
+
+    def call(self, writes, pc, limit, max_cycles, reads):
+        ops = self._limit_ops(limit) + [self._dwrite(a, w) for a, w in writes]
+        ops += [("w", CSR_BASE | CSR.START_PC, pc), ("w", CSR_BASE | CSR.CTRL, CTRL_START), ("g", max_cycles)]
+        ops += self._status_ops() + [self._dread(a, n) for a, n in reads]
+        ans = self.t.execute(ops)
+        done, _ = ans[0]
+        if not done:
+            return self._abort(), []
+        return self._halt(ans[1:5]), [self._join(v) for v in ans[5:]]
+
+    def _abort(self):
+        ans = self.t.execute([("w", CSR_BASE | CSR.CTRL, CTRL_ABORT), ("g", ABORT_DRAIN)] + self._status_ops())
+        if not ans[0][0]:
+            raise EngineError(f"{self.name}: the core did not stop within {ABORT_DRAIN} cycles of CTRL.ABORT")
+        return self._halt(ans[1:], budget_hit=True)
+
+    def stats(self):
+        return self.t.stats()
+
+    def close(self):
+        self.t.close()
+
+
+# --------------------------------------------------------------------------------------------
+# The session
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class _Counters:
+    calls: int = 0
+    seconds: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+class Session:
+    """One loaded program on one engine; see the module docstring."""
+
+    def __init__(self, image, engine="iss", *, rounding="rne", ftz=False, cycle_limit=0,
+                 max_cycles=DEFAULT_MAX_CYCLES, vcd=None, timeout=DEFAULT_TIMEOUT):
+        from .engines import _check_image
+        _check_image(image)
+        self.image, self.fmt = image, image.fmt
+        self.rounding, self.ftz = _rounding(rounding), bool(ftz)
+        self.cycle_limit = self._check_limit(cycle_limit, "cycle_limit")
+        if not isinstance(max_cycles, int) or not 0 < max_cycles < 1 << 63:
+            raise ValueError(f"Session: max_cycles must be a positive int, not {max_cycles!r}")
+        self.max_cycles = max_cycles
+        self.counters = _Counters()
+        mode = int(self.rounding) | (4 if self.ftz else 0)
+        if isinstance(engine, BusTransport):
+            self.engine = engine.name
+            self._b = _BusBackend(engine, image, mode, self.cycle_limit)
+        elif engine == "iss":
+            if vcd is not None:
+                raise ValueError("Session: vcd needs the amaranth or verilator engine")
+            self.engine = engine
+            self._b = _IssBackend(image, self.rounding, self.ftz)
+        elif engine == "amaranth":
+            self.engine = engine
+            t = AmaranthTransport(self.fmt, image.ucode_depth, image.dmem_depth, vcd=vcd)
+            self._b = _BusBackend(t, image, mode, self.cycle_limit)
+        elif engine == "verilator":
+            self.engine = engine
+            exe = host_executable(self.fmt, image.ucode_depth, image.dmem_depth)
+            argv = [exe]
+            if vcd is not None:
+                Path(vcd).parent.mkdir(parents=True, exist_ok=True)
+                argv += ["--vcd", vcd]
+            t = PipeTransport(argv, timeout=timeout)
+            try:
+                self._b = _BusBackend(t, image, mode, self.cycle_limit)
+            except BaseException:
+                t.close()
+                raise
+        else:
+            raise ValueError(f"Session: unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
+        self._closed = False
+
+    @staticmethod
+    def _check_limit(limit, what):
+        if not isinstance(limit, int) or not 0 <= limit < 1 << 32:
+            raise ValueError(f"Session: {what} must be an int from 0 to 2**32-1, not {limit!r}")
+        return limit
+
+    # -- context manager
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        if not self._closed:
+            self._closed = True
+            self._b.close()
+
+    # -- symbols
+    def _symbol(self, name, section):
+        sym = self.image.symbols.get(name)
+        if sym is None or sym.section != section:
+            kind = "data symbol" if section == "data" else "entry point (text label)"
+            known = sorted(n for n, s in self.image.symbols.items() if s.section == section)
+            raise ValueError(f"unknown {kind} {name!r} (known: {', '.join(known) or 'none'})")
+        return sym
+
+    def _bits_for(self, name, bits):
+        sym = self._symbol(name, "data")
+        b = np.asarray(bits).ravel()
+        if b.size != sym.size:
+            raise ValueError(f"symbol {name!r} holds {sym.size} words, got {b.size} values")
+        if b.dtype.kind not in "ui" and b.size:
+            raise ValueError(f"symbol {name!r}: bit patterns must be integers, not {b.dtype}")
+        words = [int(x) for x in b.tolist()]
+        if any(w < 0 or w >> self.fmt.width for w in words):
+            raise ValueError(f"symbol {name!r}: bit patterns must fit in {self.fmt.width} bits")
+        return sym.address, words
+
+    def _live(self):
+        if self._closed:
+            raise RuntimeError("Session is closed")
+
+    def write_bits(self, name, bits):
+        self._live()
+        self._b.write(*self._bits_for(name, bits))
+
+    def write(self, name, values):
+        self.write_bits(name, encode(values, self.fmt, f"symbol {name!r}"))
+
+    def read_bits(self, name):
+        self._live()
+        sym = self._symbol(name, "data")
+        return np.array(self._b.read(sym.address, sym.size), dtype=np.uint64)
+
+    def read(self, name):
+        return decode(self.read_bits(name), self.fmt)
+
+    # -- calls
+    def call(self, entry, inputs=None, outputs=(), *, input_bits=None, cycle_limit=None):
+        """Write ``inputs`` (name -> floats) and ``input_bits`` (name -> bit patterns), run from
+        the text label ``entry`` to done, read ``outputs`` (symbol names).  ``cycle_limit``
+        overrides the session's CYCLE_LIMIT for this call."""
+        self._live()
+        pc = self._symbol(entry, "text").address
+        limit = self.cycle_limit if cycle_limit is None else self._check_limit(cycle_limit, "cycle_limit")
+        writes = [self._bits_for(n, encode(v, self.fmt, f"input {n!r}")) for n, v in (inputs or {}).items()]
+        writes += [self._bits_for(n, b) for n, b in (input_bits or {}).items()]
+        outputs = [outputs] if isinstance(outputs, str) else list(outputs)
+        syms = [self._symbol(n, "data") for n in outputs]
+        t0 = time.perf_counter()
+        halt, words = self._b.call(writes, pc, limit, self.max_cycles, [(s.address, s.size) for s in syms])
+        self.counters.calls += 1
+        self.counters.seconds += time.perf_counter() - t0
+        if halt.reason != HaltReason.HALT:
+            detail = f"no done within {self.max_cycles} cycles, aborted; " if halt.budget_hit else ""
+            raise SessionFault(entry, halt.reason, halt.halt_pc, halt.cycles, halt.flags, detail)
+        bits = {n: np.array(w, dtype=np.uint64) for n, w in zip(outputs, words)}
+        return CallResult(outputs={n: decode(b, self.fmt) for n, b in bits.items()}, bits=bits,
+                          cycles=halt.cycles, halt_reason=halt.reason, halt_pc=halt.halt_pc, flags=halt.flags)
+
+    def stats(self):
+        """``calls``, ``seconds`` (wall time inside :meth:`call`) and the engine's cycle counters."""
+        return {"calls": self.counters.calls, "seconds": self.counters.seconds, **self._b.stats()}

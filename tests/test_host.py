@@ -1,0 +1,285 @@
+"""Host sessions (microasm.host): the same calls on the ISS, the Amaranth simulator and Verilator
+give the same bits, cycle counts, halt reasons and flags as each other and as the one-shot path
+(microasm.engines.run_image); state persists across calls; faults, hangs and a crashed harness
+are clear errors and (faults, hangs) leave the session usable."""
+
+import dataclasses
+import os
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from microasm.assembler import assemble_file
+from microasm.engines import EngineError, run_image
+from microasm.host import Session, SessionFault, decode, encode
+from rtl import isa
+from rtl.isa import HaltReason, RoundingMode
+
+from .conftest import EXAMPLES
+
+ASM = Path(__file__).resolve().parent / "asm"
+STATE = ASM / "host_state.uasm"
+F32 = np.float32
+
+
+def data_symbols(img):
+    return [n for n, s in img.symbols.items() if s.section == "data"]
+
+
+def one_shot(img, writes, entry, engine="iss", **kw):
+    """The one-shot path on an image whose initial data holds ``writes`` (name -> bits)."""
+    data = list(img.data) + [0] * (img.dmem_depth - len(img.data))
+    for name, bits in writes.items():
+        s = img.symbols[name]
+        data[s.address:s.address + s.size] = [int(b) for b in bits]
+    pc = img.symbols[entry].address
+    img2 = dataclasses.replace(img, data=data, entry=pc)
+    return run_image(img2, engine, rounding=kw.get("rounding", RoundingMode.RNE), ftz=kw.get("ftz", False),
+                     cycle_limit=kw.get("cycle_limit", 0))
+
+
+def session_run(img, engine, writes, entry):
+    """One call of ``entry`` after ``writes``; (CallResult, every data symbol's bits)."""
+    with Session(img, engine) as s:
+        for name, bits in writes.items():
+            s.write_bits(name, bits)
+        r = s.call(entry, outputs=data_symbols(img))
+    return r
+
+
+def random_writes(img, rng):
+    """Random binary32 inputs for every data symbol of more than one word."""
+    F = img.fmt
+    return {n: encode(rng.standard_normal(s.size), F) for n, s in img.symbols.items()
+            if s.section == "data" and s.size > 1}
+
+
+EXAMPLE_FILES = sorted(p.name for p in EXAMPLES.glob("*.uasm"))
+
+
+@pytest.mark.parametrize("engine", ["iss", "verilator"])
+@pytest.mark.parametrize("example", EXAMPLE_FILES)
+def test_examples_match_one_shot(example, engine):
+    img = assemble_file(EXAMPLES / example)
+    entry = next(n for n, s in img.symbols.items() if s.section == "text" and s.address == img.entry)
+    writes = random_writes(img, np.random.default_rng(len(example)))
+    ref = one_shot(img, writes, entry)
+    r = session_run(img, engine, writes, entry)
+    assert (r.cycles, r.halt_reason, r.halt_pc, r.flags) == (ref.cycles, ref.halt_reason, ref.halt_pc, ref.flags)
+    for name in data_symbols(img):
+        s = img.symbols[name]
+        assert r.bits[name].tolist() == ref.dmem[s.address:s.address + s.size], name
+        assert np.array_equal(r.outputs[name], decode(r.bits[name], img.fmt), equal_nan=True)
+
+
+@pytest.mark.parametrize("example", ["norm3.uasm"])
+def test_example_amaranth_matches_one_shot(example):
+    img = assemble_file(EXAMPLES / example)
+    entry = next(n for n, s in img.symbols.items() if s.section == "text" and s.address == img.entry)
+    ref = one_shot(img, {}, entry)
+    r = session_run(img, "amaranth", {}, entry)
+    assert (r.cycles, r.halt_reason, r.halt_pc, r.flags) == (ref.cycles, ref.halt_reason, ref.halt_pc, ref.flags)
+    for name in data_symbols(img):
+        s = img.symbols[name]
+        assert r.bits[name].tolist() == ref.dmem[s.address:s.address + s.size], name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("example", [e for e in EXAMPLE_FILES if e != "norm3.uasm"])
+def test_examples_amaranth_match_one_shot(example):
+    test_example_amaranth_matches_one_shot(example)
+
+
+# ---------------------------------------------------------------------------------------------
+# A program with several entries and state in memory (tests/asm/host_state.uasm)
+# ---------------------------------------------------------------------------------------------
+
+def script(s):
+    """A fixed sequence of calls, faults included; the record of everything observable."""
+    rec = []
+
+    def note(r):
+        rec.append((r.cycles, int(r.halt_reason), r.halt_pc, r.flags, {k: v.tolist() for k, v in r.bits.items()}))
+
+    note(s.call("init", inputs={"x": 2.0}, outputs=["acc", "calls"]))
+    for x in (1.0, -0.3, 1e-3):
+        note(s.call("step", inputs={"x": x}, outputs=["y", "acc", "calls"]))
+    note(s.call("peek", outputs=["reg20"]))
+    for entry, kw, reason in (("spin", {"cycle_limit": 77}, HaltReason.CYCLE_LIMIT),
+                              ("bad", {}, HaltReason.RET_UNDERFLOW)):
+        with pytest.raises(SessionFault) as e:
+            s.call(entry, **kw)
+        f = e.value
+        assert f.entry == entry and f.halt_reason == reason
+        assert entry in str(f) and reason.name in str(f)
+        rec.append((f.cycles, int(f.halt_reason), f.halt_pc, f.flags))
+    s.write("gain", [0.25])
+    note(s.call("step", inputs={"x": 0.5}, outputs=["y", "acc", "calls"]))
+    rec.append(s.read_bits("acc").tolist())
+    return rec
+
+
+def expected_state():
+    """acc, calls and y after init(2.0) and steps, in binary32 with numpy (one rounding per op)."""
+    acc, calls, gain, decay = F32(2.0), F32(0), F32(0.5), F32(0.75)
+    ys = []
+    for x in (1.0, -0.3, 1e-3):
+        acc = F32(F32(acc * decay) + F32(x))
+        calls = F32(calls + F32(1))
+        ys.append((F32(gain * acc), acc, calls))
+    return ys
+
+
+def test_state_iss_values():
+    img = assemble_file(STATE)
+    with Session(img, "iss") as s:
+        rec = script(s)
+    for (_, reason, _, _, bits), (y, acc, calls) in zip(rec[1:4], expected_state()):
+        assert reason == HaltReason.HALT
+        assert bits == {"y": [int(F32(y).view(np.uint32))], "acc": [int(acc.view(np.uint32))],
+                        "calls": [int(calls.view(np.uint32))]}
+    assert rec[4][4]["reg20"] == [int(F32(0.5).view(np.uint32))]     # f20, left by init
+    assert rec[5][0] == 77                                              # CYCLE_LIMIT counts exactly N
+    # the first call equals the one-shot path
+    ref = one_shot(img, {"x": encode([2.0], img.fmt)}, "init")
+    assert rec[0][:4] == (ref.cycles, int(ref.halt_reason), ref.halt_pc, ref.flags)
+
+
+@pytest.mark.parametrize("engine", ["amaranth", "verilator"])
+def test_state_engines_agree(engine):
+    img = assemble_file(STATE)
+    with Session(img, "iss") as s:
+        want = script(s)
+    with Session(img, engine) as s:
+        got = script(s)
+    assert got == want
+
+
+def test_first_call_of_each_entry_matches_one_shot():
+    img = assemble_file(STATE)
+    for entry in ("init", "step"):
+        w = {"x": encode([1.5], img.fmt)}
+        ref = one_shot(img, w, entry)
+        r = session_run(img, "iss", w, entry)
+        assert (r.cycles, r.halt_pc, r.flags) == (ref.cycles, ref.halt_pc, ref.flags)
+
+
+def test_hang_aborted_and_session_usable_verilator():
+    img = assemble_file(STATE)
+    budget = 5000
+    with Session(img, "verilator", max_cycles=budget) as s:
+        s.call("init", inputs={"x": 2.0})
+        with pytest.raises(SessionFault) as e:
+            s.call("spin")
+        f = e.value
+        assert f.halt_reason == HaltReason.ABORT and "spin" in str(f) and f"{budget} cycles" in str(f)
+        assert f.cycles >= budget and f.halt_pc == img.symbols["spin"].address
+        r = s.call("step", inputs={"x": 1.0}, outputs=["y", "calls"])
+    y, _, calls = expected_state()[0]
+    assert r.outputs["y"].tolist() == [float(y)] and r.outputs["calls"].tolist() == [float(calls)]
+
+
+def test_hang_on_iss_is_an_abort():
+    img = assemble_file(STATE)
+    with Session(img, "iss", max_cycles=300) as s:
+        with pytest.raises(SessionFault) as e:
+            s.call("spin")
+        assert e.value.halt_reason == HaltReason.ABORT and e.value.cycles == 300
+        assert s.call("init", inputs={"x": 1.0}).halt_reason == HaltReason.HALT
+
+
+@pytest.mark.parametrize("sig", [signal.SIGSEGV, signal.SIGKILL], ids=["SIGSEGV", "SIGKILL"])
+def test_crashed_harness_is_an_engine_error(sig):
+    img = assemble_file(STATE)
+    s = Session(img, "verilator", timeout=10)
+    s.call("init", inputs={"x": 2.0})
+    os.kill(s._b.t.proc.pid, sig)
+    with pytest.raises(EngineError, match=sig.name):
+        s.call("step", inputs={"x": 1.0}, outputs=["y"])
+    with pytest.raises(EngineError):       # and stays failed, it does not hang
+        s.read("acc")
+    s.close()
+
+
+def test_silent_harness_times_out():
+    img = assemble_file(STATE)
+    s = Session(img, "verilator", timeout=1.0)
+    os.kill(s._b.t.proc.pid, signal.SIGSTOP)
+    try:
+        with pytest.raises(EngineError, match="no answer within 1 s"):
+            s.call("init", inputs={"x": 2.0})
+    finally:
+        s.close()
+    assert s._b.t.proc.poll() is not None
+
+
+def test_vcd_verilator(tmp_path):
+    img = assemble_file(STATE)
+    vcd = tmp_path / "w" / "host.vcd"
+    with Session(img, "verilator", vcd=vcd) as s:
+        s.call("init", inputs={"x": 2.0})
+        s.call("step", inputs={"x": 1.0})
+    text = vcd.read_text()
+    assert "$enddefinitions" in text and "bus_addr" in text and "done" in text
+
+
+def test_bad_arguments():
+    img = assemble_file(STATE)
+    with pytest.raises(ValueError, match="unknown engine 'gpu'"):
+        Session(img, "gpu")
+    with pytest.raises(ValueError, match="unknown rounding mode 'up'"):
+        Session(img, "iss", rounding="up")
+    with pytest.raises(ValueError, match="vcd needs"):
+        Session(img, "iss", vcd="x.vcd")
+    with pytest.raises(ValueError, match="cycle_limit"):
+        Session(img, "iss", cycle_limit=-1)
+    with Session(img, "iss") as s:
+        with pytest.raises(ValueError, match="unknown entry point .*'acc'"):
+            s.call("acc")
+        with pytest.raises(ValueError, match="unknown data symbol 'init'"):
+            s.write("init", [1.0])
+        with pytest.raises(ValueError, match="holds 1 words, got 2"):
+            s.call("step", inputs={"x": [1.0, 2.0]})
+        with pytest.raises(ValueError, match="overflows binary32"):
+            s.write("x", [1e39])
+        with pytest.raises(ValueError, match="fit in 32 bits"):
+            s.write_bits("x", [1 << 32])
+    with pytest.raises(RuntimeError, match="closed"):
+        s.read("x")
+
+
+def test_rounding_and_ftz_reach_the_engine():
+    """MODE is written once at open: the same call under RTZ and RNE differs where it must."""
+    img = assemble_file(STATE)
+    out = {}
+    for rm in ("rne", "rtz"):
+        with Session(img, "iss", rounding=rm) as s:
+            s.call("init", inputs={"x": 0.1})
+            out[rm] = s.call("step", inputs={"x": 0.1}, outputs=["acc"])
+        ref = one_shot(img, {"x": encode([0.1], img.fmt), "acc": encode([0.1], img.fmt)}, "step",
+                       rounding=RoundingMode[rm.upper()])
+        assert out[rm].bits["acc"].tolist() == [ref.dmem[img.symbols["acc"].address]]
+    assert out["rne"].bits["acc"].tolist() != out["rtz"].bits["acc"].tolist()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["amaranth", "verilator"])
+def test_state_binary64(engine):
+    img = assemble_file(STATE, fmt="binary64")
+    assert img.fmt.width == 64
+    with Session(img, "iss") as s:
+        want = script(s)
+    with Session(img, engine) as s:
+        got = script(s)
+    assert got == want
+
+
+def test_encoding():
+    F32F, F64F = isa.FORMATS["binary32"], isa.FORMATS["binary64"]
+    x = np.array([0.1, -2.5, np.inf, 1e-45])
+    assert encode(x, F32F).tolist() == [int(v) for v in x.astype(F32).view(np.uint32)]
+    assert decode(encode(x, F64F), F64F).tolist() == x.tolist()
+    assert decode(encode(x, F32F), F32F).tolist() == x.astype(F32).astype(np.float64).tolist()
+
