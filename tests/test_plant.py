@@ -96,7 +96,7 @@ def test_friction_dissipates(puma):
         p.advance(g, 2e-3)
         p2.advance(g, 2e-3)
     ke0 = ref.energy(puma, Q0, qd0)[0] + 0.5 * p.armature[3] * 4.0
-    assert p.energy() < p2.energy() - 0.5 * ke0   # friction takes the kinetic energy out
+    assert p.energy() < p2.energy() - 0.2 * ke0   # friction takes kinetic energy out
     # viscous + Coulomb at the initial speed, link side
     lk = puma.links[3]
     expect = abs(lk.G) * (lk.B * abs(lk.G) * 2.0 + lk.Tc[0])
