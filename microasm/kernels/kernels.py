@@ -16,7 +16,8 @@ from .trace import Graph
 
 __all__ = ["KERNELS", "KernelSpec", "build", "compile_kernel", "DLS_LAMBDA2", "input_shapes",
            "TABLE1", "PAPER_TIMES_MS", "PAPER_CLOCK_MHZ",
-           "build_union", "solve_spd", "dls_solve", "c_zero_pattern", "le_terms_traced", "task_rows"]
+           "build_union", "solve_spd", "dls_solve", "c_zero_pattern", "le_terms_traced", "task_rows",
+           "trace_kernel"]
 
 # Damping of the controller's solve on RAP (see docs/kernels.md): q'' = (J^T J + lambda^2 I)^-1 J^T rhs,
 # by an LDL^T factorisation without pivoting (sound: the matrix is symmetric positive definite).
@@ -390,6 +391,12 @@ KERNELS = {
 
 # optional inputs compiled in by default (``microasm compile``): the Seraji state and J
 DEFAULT_OPTIONAL = {"seraji": ("J",) + _SERAJI_STATE}
+
+
+def trace_kernel(name, robot, g, inputs):
+    """The traced outputs (name -> nested lists of T) of kernel ``name`` on ``inputs`` (name -> nested
+    lists of traced values or numbers of graph ``g``): for composing kernels into one entry."""
+    return _BUILDERS[name](robot, g, inputs, tuple(k for k in KERNELS[name].optional if k in inputs))
 
 
 def _trace_into(g, cache, name, robot, optional):

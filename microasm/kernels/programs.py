@@ -1,0 +1,412 @@
+"""Control programs: the kernels a Cartesian controller needs, linked into one RAP image.
+
+``build(controller, robot, fmt="binary32", k=1, **options) -> ControlProgram``; controllers
+(:data:`CONTROLLERS`) and their options (:data:`OPTIONS`):
+
+* ``prescribed`` — prescribed error dynamics (RAP paper eq. 21-22) and the Lagrange-Euler torque
+  tau = M q'' + q'^T C q' + g.  Entries: ``period`` (kinematics, Cartesian error, the commanded
+  acceleration A x_e + B x'_e (+ x''_ff), the damped solve for q'', the accumulation of tau, in one
+  schedule) and ``refresh`` (``le_terms``: M, C, g at the current q, kept in RAP memory for the
+  period entry).  Options: ``feedforward`` (default True: the desired acceleration ``xdd_ff`` is
+  an input added to the feedback), ``frame`` ("base", default, or "tool": the error and the gains
+  in the end-effector frame as eq. 9-11 form it; spatial arms only).  The base frame is the
+  default because the trajectories, the gains and the measured responses are all per base axis:
+  with the tool frame the gain matrix seen from the base rotates with the tool, and a non-isotropic
+  A or B couples the base axes.
+* ``force`` — the force/compliance loop (eq. 23-28) with the same torque and refresh, plus the
+  contact wrench J^T F (option ``contact``, default True: so the force settles to F_d with the
+  prescribed compliance dynamics instead of being resisted by the arm's inertia).
+* ``seraji`` — Seraji's adaptive controller (Seraji eq. 23, 39-51): the kinematics on RAP give the
+  task coordinates X and velocities X' = J q', one adaptation step (trapezoidal integrals, kept in
+  RAP memory between periods: the state variables are read and written by ``period``), the control
+  law F and tau = J^T F.  Option ``gains`` (default False) also stores the adapted gains
+  (``gain_f``, ``gain_Kp``, ... ``gain_A``) every period; they are G0 + k2 y + k1 I of the state.
+
+Per-period protocol (what the host does; see ``docs/kernels.md``):
+
+1. Once: write every ``params`` variable (gains) and every ``initial_state()`` variable.
+2. Period i: write the ``inputs`` of that period (sensors q, q'; desired pose, twist, acceleration;
+   the measured wrench for ``force``), call the entries ``calls(i)`` in order (``["refresh",
+   "period"]`` when i % k == 0, else ``["period"]``; Seraji: ``["period"]``), read ``outputs``
+   (tau and what the loop reports).  The cycles of period i are the sum of those calls'
+   (``period_cycles(i)``; ``worst_case_cycles``).
+
+Variables are data symbols ``v_<name>`` (``inputs``, ``params``, ``outputs``, ``state`` map a name to
+(symbol, shape)).  Cartesian vectors have the robot's task dimension m (``robot.task`` rows of
+[v; w]; 6 for a spatial arm); the force loop's wrench, S, E stay 6-vectors (frame C).
+
+:class:`ReferenceSession` runs the same program's mathematics in float64 (:mod:`golden.robot`, the
+same damped normal equations (J^T J + lambda^2 I) q'' = J^T rhs with lambda^2 = ``DLS_LAMBDA2``,
+the same refresh of M, C, g) behind the interface of :class:`microasm.host.Session`;
+:class:`microasm.kernels.link.BitSession` gives the bit-exact expected results of the ISS.
+"""
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from golden import robot as ref
+from golden import robot_scalar as rs
+from rtl import isa
+
+from . import kernels as K
+from .kernels import DLS_LAMBDA2, le_terms_traced, task_rows, trace_kernel
+from .link import BitSession, EntrySpec, LinkError, SessionResult, _MemorySession, link, symbol_of
+from .trace import Graph
+
+__all__ = ["CONTROLLERS", "OPTIONS", "ControlProgram", "ProgramError", "build", "ReferenceSession",
+           "BitSession", "damped_solve", "SERAJI_SCALARS"]
+
+CONTROLLERS = ("prescribed", "force", "seraji")
+# controller -> option -> (default, allowed values or a type)
+OPTIONS = {
+    "prescribed": {"feedforward": (True, bool), "frame": ("base", ("base", "tool"))},
+    "force": {"feedforward": (False, bool), "contact": (True, bool)},
+    "seraji": {"gains": (False, bool)},
+}
+K_RANGE = (1, 8)                 # the refresh interval k (periods)
+SERAJI_SCALARS = ("dt",) + K._SERAJI_GAINS
+SERAJI_STATE = K._SERAJI_STATE
+
+
+class ProgramError(ValueError):
+    """An unknown controller or option, a bad k, or a robot the controller cannot serve."""
+
+
+@dataclass
+class ControlProgram:
+    """A linked control program; see the module docstring for the per-period protocol."""
+    controller: str
+    robot: object
+    fmt: str
+    k: int
+    options: dict
+    linked: object                  # microasm.kernels.link.LinkedProgram
+    entries: dict                   # role -> code label
+    inputs: dict                    # name -> (symbol, shape): written every period
+    params: dict                    # name -> (symbol, shape): written once
+    outputs: dict                   # name -> (symbol, shape): read every period
+    state: dict                     # name -> (symbol, shape): kept in RAP memory
+    cycles: dict = field(default_factory=dict)    # role -> cycles of one call
+
+    @property
+    def image(self):
+        return self.linked.image
+
+    @property
+    def uasm(self):
+        return self.linked.uasm
+
+    @property
+    def m(self):
+        return self.robot.m
+
+    @property
+    def task(self):
+        return self.robot.task
+
+    def calls(self, i):
+        """The roles to call in period ``i`` (from 0), in order."""
+        if "refresh" in self.entries and i % self.k == 0:
+            return ["refresh", "period"]
+        return ["period"]
+
+    def period_cycles(self, i):
+        return sum(self.cycles[r] for r in self.calls(i))
+
+    @property
+    def worst_case_cycles(self):
+        return max(self.period_cycles(i) for i in range(self.k))
+
+    def initial_state(self):
+        """name -> float64 array to write once before period 0 (zero integrals for Seraji; the
+        refresh of period 0 writes M, C, g)."""
+        if self.controller != "seraji":
+            return {}
+        return {k: np.zeros(shape) for k, (_, shape) in self.state.items()}
+
+
+def _check_options(controller, k, options):
+    if controller not in CONTROLLERS:
+        raise ProgramError(f"unknown controller '{controller}' (known: {', '.join(CONTROLLERS)})")
+    if not isinstance(k, int) or not K_RANGE[0] <= k <= K_RANGE[1]:
+        raise ProgramError(f"k must be an integer from {K_RANGE[0]} to {K_RANGE[1]}, not {k!r}")
+    spec = OPTIONS[controller]
+    bad = [o for o in options if o not in spec]
+    if bad:
+        raise ProgramError(f"controller '{controller}': unknown option '{bad[0]}' "
+                           f"(options: {', '.join(spec) or 'none'})")
+    out = {}
+    for name, (default, allowed) in spec.items():
+        v = options.get(name, default)
+        if (isinstance(allowed, type) and not isinstance(v, allowed)) or \
+                (isinstance(allowed, tuple) and v not in allowed):
+            want = allowed.__name__ if isinstance(allowed, type) else " or ".join(allowed)
+            raise ProgramError(f"option {name}: expected {want}, not {v!r}")
+        out[name] = v
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# traced entries
+# ----------------------------------------------------------------------------------------------
+
+def _inputs(g, robot, names):
+    shapes = K.input_shapes(robot, "controller")
+    return {k: g.input(k, shapes[k]) for k in names}
+
+
+def _refresh_graph(robot):
+    g = Graph()
+    q = g.input("q", (robot.n,))
+    M, C, gv = le_terms_traced(robot, g, q)
+    g.output("M", M)
+    g.output("C", C)
+    g.output("g", gv)
+    return g
+
+
+def _tool_frame_law(robot, g, inp):
+    """Eq. 9-11 in the end-effector frame: x_e from T^-1 T_d, x'_e = diag(R^T, R^T)(v_d - J q'), the
+    acceleration A x_e + B x'_e rotated into the base frame (+ x''_ff, base)."""
+    T, _, J, jdq, xe, _, xde = K._error(robot, g, inp["q"], inp["qd"], inp["Td"], inp["vd"])
+    R = [row[:3] for row in T]
+    xde_t = K._mtv(R, xde[:3]) + K._mtv(R, xde[3:])
+    A, B = inp["A"], inp["B"]
+    a = [A[i] * xe[i] + B[i] * xde_t[i] for i in range(6)]
+    xdd = K._mv(R, a[:3]) + K._mv(R, a[3:])
+    if "xdd_ff" in inp:
+        xdd = [xdd[i] + inp["xdd_ff"][i] for i in range(6)]
+    qdd = K.dls_solve(J, [xdd[i] - jdq[i] for i in range(6)])
+    return {"qdd": qdd, "xdd": xdd, "xe": xe, "xde": xde_t}
+
+
+def _accumulate(robot, g, qd, qdd):
+    n = robot.n
+    M = g.input("M", (n, n))
+    C = g.input("C", (n, n, n))
+    gv = g.input("g", (n,))
+    return trace_kernel("le_accumulate", robot, g, {"M": M, "C": C, "g": gv, "qd": qd, "qdd": qdd})["tau"]
+
+
+def _prescribed_graph(robot, opts):
+    g = Graph()
+    names = ["q", "qd", "Td", "vd", "A", "B"] + (["xdd_ff"] if opts["feedforward"] else [])
+    inp = _inputs(g, robot, names)
+    if opts["frame"] == "tool":
+        c = _tool_frame_law(robot, g, inp)
+    else:
+        c = trace_kernel("controller", robot, g, inp)
+    tau = _accumulate(robot, g, inp["qd"], c["qdd"])
+    for name, v in (("tau", tau), ("qdd", c["qdd"]), ("xe", c["xe"]), ("xde", c["xde"]), ("xdd", c["xdd"])):
+        g.output(name, v)
+    return g
+
+
+def _force_graph(robot, opts):
+    g = Graph()
+    names = ["q", "qd", "Td", "vd", "F", "Fd", "Rc", "S", "E", "A", "B"]
+    inp = _inputs(g, robot, names)
+    fl = trace_kernel("force_loop", robot, g, inp)
+    xdd = fl["Xdd_d"]
+    if opts["feedforward"]:
+        ff = g.input("xdd_ff", (robot.m,))
+        # the feedforward enters the solve's right-hand side: re-solve with it (the graph drops the other)
+        J, jdq, _, _ = K._error_base(robot, g, inp["q"], inp["qd"], inp["Td"], inp["vd"])
+        xdd = [xdd[i] + ff[i] for i in range(robot.m)]
+        fl["qdd"] = K.dls_solve(J, [xdd[i] - jdq[i] for i in range(robot.m)])
+    tau = _accumulate(robot, g, inp["qd"], fl["qdd"])
+    if opts["contact"]:
+        J6, _ = rs.jacobian(robot, inp["q"], inp["qd"], g.ops)
+        tau = [tau[i] + sum(J6[r][i] * inp["F"][r] for r in range(6)) for i in range(robot.n)]
+    _, _, xe, xde = K._error_base(robot, g, inp["q"], inp["qd"], inp["Td"], inp["vd"])
+    for name, v in (("tau", tau), ("qdd", fl["qdd"]), ("xe", xe), ("xde", xde), ("xdd", xdd),
+                    ("X_es", fl["X_es"]), ("Xd_es", fl["Xd_es"]), ("dX_F", fl["dX_F"])):
+        g.output(name, v)
+    return g
+
+
+def _seraji_graph(robot, opts):
+    g = Graph()
+    shapes = K.input_shapes(robot, "seraji")
+    n, m = robot.n, robot.m
+    q, qd = g.input("q", (n,)), g.input("qd", (n,))
+    inp = {k: g.input(k, shapes[k]) for k in ("R", "Rd", "Rdd", "w_p", "w_v") + SERAJI_SCALARS + SERAJI_STATE}
+    _, x = rs.fk(robot, q, g.ops)
+    J, _ = rs.jacobian(robot, q, qd, g.ops)
+    Jt = task_rows(robot, J)
+    X = task_rows(robot, x)
+    Xd = [sum(Jt[r][j] * qd[j] for j in range(n)) for r in range(m)]
+    s = trace_kernel("seraji", robot, g, dict(inp, X=X, Xd=Xd, J=Jt))
+    outs = [("tau", s["tau"]), ("F", s["F"]), ("X", X), ("Xd", Xd), ("xe", [inp["R"][r] - X[r] for r in range(m)]),
+            ("xde", [inp["Rd"][r] - Xd[r] for r in range(m)])]
+    outs += [(k, s[k]) for k in SERAJI_STATE]
+    if opts["gains"]:
+        outs += [(f"gain_{k}", s[k]) for k in K._SERAJI_NAMES]
+    for name, v in outs:
+        g.output(name, v)
+    return g
+
+
+_ROLES = {   # controller -> (period graph builder, per-period inputs, parameters, state, has refresh)
+    "prescribed": (_prescribed_graph, ("q", "qd", "Td", "vd", "xdd_ff"), ("A", "B"), ("M", "C", "g"), True),
+    "force": (_force_graph, ("q", "qd", "Td", "vd", "xdd_ff", "F"), ("Fd", "Rc", "S", "E", "A", "B"),
+              ("M", "C", "g"), True),
+    "seraji": (_seraji_graph, ("q", "qd", "R", "Rd", "Rdd"), ("w_p", "w_v") + SERAJI_SCALARS, SERAJI_STATE,
+               False),
+}
+
+
+def build(controller, robot, fmt="binary32", k=1, **options) -> ControlProgram:
+    """Trace, compile and link the control program ``controller`` for ``robot`` (see the module
+    docstring); ``k`` is the refresh interval of M, C, g in periods (1..8)."""
+    opts = _check_options(controller, k, options)
+    if fmt not in isa.FORMATS:
+        raise ProgramError(f"unknown format '{fmt}' (known: {', '.join(isa.FORMATS)})")
+    if controller == "prescribed" and opts["frame"] == "tool" and robot.m != 6:
+        raise ProgramError(f"the tool-frame error needs a spatial task (m = 6); {robot.name} has m = {robot.m}")
+    _, per_period, param_names, state_names, _ = _ROLES[controller]
+    linked = _linked(controller, robot, fmt, tuple(sorted(opts.items())))
+    period = linked.entries["period"].graph
+    inputs = [v for v in per_period if v in period.inputs]
+    var = linked.variables
+
+    def table(names):
+        return {v: (symbol_of(v), var[v]) for v in names}
+    outputs = [v for v in period.outputs if v not in state_names]
+    return ControlProgram(controller=controller, robot=robot, fmt=fmt, k=k, options=opts, linked=linked,
+                          entries={label: label for label in linked.entries}, inputs=table(inputs),
+                          params=table(param_names), outputs=table(outputs), state=table(state_names),
+                          cycles={label: e.cycles for label, e in linked.entries.items()})
+
+
+@lru_cache(maxsize=32)
+def _linked(controller, robot, fmt, opts):
+    """The linked program (k does not change it: the host decides when to call ``refresh``)."""
+    opts = dict(opts)
+    builder, per_period, param_names, state_names, refresh = _ROLES[controller]
+    specs = [EntrySpec("period", builder(robot, opts))]
+    if refresh:
+        specs.append(EntrySpec("refresh", _refresh_graph(robot)))
+    inputs = [v for v in per_period if v in specs[0].graph.inputs]
+    host = inputs + list(param_names) + (list(state_names) if controller == "seraji" else [])
+    header = (f"control program {controller} for {robot.name} ({robot.source}), options {opts}",)
+    try:
+        return link(specs, host_written=host, fmt=fmt, header=header)
+    except LinkError as e:
+        raise ProgramError(str(e)) from None
+
+
+# ----------------------------------------------------------------------------------------------
+# the float64 reference of the same programs
+# ----------------------------------------------------------------------------------------------
+
+def damped_solve(J, rhs, lam2=DLS_LAMBDA2):
+    """q'' = (J^T J + lambda^2 I)^-1 J^T rhs in float64: the solve the RAP programs perform."""
+    J = np.asarray(J, dtype=np.float64)
+    return np.linalg.solve(J.T @ J + lam2 * np.eye(J.shape[1]), J.T @ np.asarray(rhs, dtype=np.float64))
+
+
+def _rot6(R, v):
+    return np.concatenate([R @ v[:3], R @ v[3:]])
+
+
+def _ref_refresh(p, v):
+    t = ref.le_terms(p.robot, v["q"])
+    return {"M": t["M"], "C": t["C"], "g": t["g"]}
+
+
+def _ref_tau(v, qdd):
+    return v["M"] @ qdd + np.einsum("ijk,j,k->i", v["C"], v["qd"], v["qd"]) + v["g"]
+
+
+def _ref_prescribed(p, v):
+    rb = p.robot
+    err = ref.cartesian_error(rb, v["q"], v["qd"], v["Td"], v["vd"])
+    jac = ref.jacobian(rb, v["q"], v["qd"])
+    if p.options["frame"] == "tool":
+        R = err["T"][:3, :3]
+        xe, xde = err["xe"], _rot6(R.T, err["xde"])
+        xdd = _rot6(R, v["A"] * xe + v["B"] * xde)
+    else:
+        xe, xde = err["xe_base"], err["xde"]
+        xdd = v["A"] * xe + v["B"] * xde
+    if "xdd_ff" in v:
+        xdd = xdd + v["xdd_ff"]
+    qdd = damped_solve(jac["J"], xdd - jac["Jdot_qd"])
+    return {"tau": _ref_tau(v, qdd), "qdd": qdd, "xe": xe, "xde": xde, "xdd": xdd}
+
+
+def _ref_force(p, v):
+    rb = p.robot
+    out = ref.force_loop(rb, v["q"], v["qd"], v["Td"], v["vd"], v["F"], v["Fd"], v["Rc"], v["S"], v["E"],
+                         v["A"], v["B"])
+    err = ref.cartesian_error(rb, v["q"], v["qd"], v["Td"], v["vd"])
+    jac = ref.jacobian(rb, v["q"], v["qd"])
+    xdd = out["Xdd_d"] + v["xdd_ff"] if "xdd_ff" in v else out["Xdd_d"]
+    qdd = damped_solve(jac["J"], xdd - jac["Jdot_qd"])
+    tau = _ref_tau(v, qdd)
+    if p.options["contact"]:
+        tau = tau + ref.jacobian_matrix(rb, v["q"]).T @ v["F"]
+    return {"tau": tau, "qdd": qdd, "xe": err["xe_base"], "xde": err["xde"], "xdd": xdd, "X_es": out["X_es"],
+            "Xd_es": out["Xd_es"], "dX_F": out["dX_F"]}
+
+
+def _ref_seraji(p, v):
+    rb = p.robot
+    X = ref.fk(rb, v["q"])["x"]
+    J = ref.jacobian(rb, v["q"], v["qd"])["J"]
+    Xd = J @ v["qd"]
+    params = {k: v[k] for k in ("w_p", "w_v") + SERAJI_SCALARS}
+    st = ref.seraji_step(params, {k: v[k] for k in SERAJI_STATE}, v["R"], v["Rd"], v["Rdd"], X, Xd)
+    out = {"tau": J.T @ st["F"], "F": st["F"], "X": X, "Xd": Xd, "xe": v["R"] - X, "xde": v["Rd"] - Xd}
+    out.update(st["state"])
+    out.update({f"gain_{k}": st[k] for k in K._SERAJI_NAMES})
+    return out
+
+
+_REFERENCE = {("prescribed", "period"): _ref_prescribed, ("force", "period"): _ref_force,
+              ("seraji", "period"): _ref_seraji, ("prescribed", "refresh"): _ref_refresh,
+              ("force", "refresh"): _ref_refresh}
+
+
+class ReferenceSession(_MemorySession):
+    """The program's mathematics in float64, call by call, behind the Session interface
+    (``write``, ``write_bits`` (float64 bit patterns), ``call``, ``read``, ``read_bits``); memory
+    starts as the image's initial data (decoded) and persists across calls.  ``call`` returns the
+    outputs as float64, their float64 bit patterns, and the compiled entry's cycle count."""
+
+    def __init__(self, program: ControlProgram):
+        super().__init__(program.linked)
+        self.control = program
+        init = BitSession(program.linked, program.image)
+        self.mem = {v: init.read(symbol_of(v)) for v in program.linked.variables}
+
+    def write(self, sym, values):
+        v = self._var(sym)
+        a = np.asarray(values, dtype=np.float64).ravel()
+        if a.size != self.mem[v].size:
+            raise ValueError(f"{sym}: {a.size} values for a symbol of {self.mem[v].size}")
+        self.mem[v] = a.copy()
+
+    def write_bits(self, sym, bits):
+        self.write(sym, np.asarray(bits, dtype=np.uint64).view(np.float64))
+
+    def read(self, sym):
+        return self.mem[self._var(sym)].copy()
+
+    def read_bits(self, sym):
+        return self.read(sym).view(np.uint64)
+
+    def call(self, entry, inputs=None, outputs=()):
+        for sym, values in (inputs or {}).items():
+            self.write(sym, values)
+        e = self._entry(entry)
+        shapes = self.program.variables
+        vals = {v: self.mem[v].reshape(shapes[v]) if shapes[v] else self.mem[v][0] for v in e.reads}
+        new = _REFERENCE[(self.control.controller, entry)](self.control, vals)
+        for v in e.writes:
+            self.mem[v] = np.asarray(new[v], dtype=np.float64).ravel().copy()
+        outs = {s: self.read(s) for s in outputs}
+        return SessionResult(outputs=outs, bits={s: o.view(np.uint64) for s, o in outs.items()}, cycles=e.cycles)

@@ -1,0 +1,225 @@
+"""Linked control programs (issue 9 item 2): one image, several entry points, one data layout.
+
+For each controller and robot, a sequence of periods runs on the ISS through ``microasm.host.Session``
+with the state carried in RAP memory (M, C, g from ``refresh`` read by ``period``; Seraji's integrals
+read and written by ``period``); after every call every output and state variable equals, bit for
+bit, the evaluation of the traced graphs in the same order (``BitSession``), the cycle count is the
+compiled one, and the float64 reference of the same program (``ReferenceSession``) agrees within
+float32 bounds.  About 10 s (the PUMA 560 programs and the tool frame, slow: 40 s more)."""
+
+import zlib
+
+import numpy as np
+import pytest
+
+from golden import robot as ref
+from golden.robots import load_robot
+from microasm.host import Session
+from microasm.kernels.kernels import sample_inputs
+from microasm.kernels.link import BitSession, EntrySpec, LinkError, link, symbol_of
+from microasm.kernels.programs import CONTROLLERS, OPTIONS, ProgramError, ReferenceSession, build, damped_solve
+from microasm.kernels.trace import Graph
+from rtl import isa
+
+# the PUMA 560 programs take ~10 s each (compiling le_terms, evaluating its graph): slow tier
+ROBOTS = ("planar2", "planar3", pytest.param("puma560", marks=pytest.mark.slow))
+U32 = 2.0 ** -isa.FORMATS["binary32"].precision
+
+
+def period_inputs(p, rng, q=None):
+    """Realistic inputs of one period: a configuration away from singularities, a desired pose near
+    the actual one, small velocities; the measured wrench for the force loop."""
+    rb = p.robot
+    v = sample_inputs("controller", rb, rng)
+    if q is not None:
+        v["q"] = q
+    out = {"q": v["q"], "qd": v["qd"], "Td": v["Td"], "vd": v["vd"], "xdd_ff": rng.uniform(-0.5, 0.5, rb.m),
+           "F": rng.uniform(-5, 5, 6)}
+    x = ref.fk(rb, v["q"])["x"]
+    out.update(R=x + rng.uniform(-0.02, 0.02, rb.m), Rd=rng.uniform(-0.2, 0.2, rb.m),
+               Rdd=rng.uniform(-0.5, 0.5, rb.m))
+    return {k: out[k] for k in p.inputs}
+
+
+def params(p, rng):
+    m = p.robot.m
+    vals = {"A": rng.uniform(20, 60, m), "B": rng.uniform(8, 15, m), "Fd": rng.uniform(-5, 5, 6),
+            "Rc": ref.R_from_rpy(rng.uniform(-1, 1, 3)), "S": rng.integers(0, 2, 6).astype(float),
+            "E": rng.uniform(500, 2000, 6), "dt": 1e-3, "w_p": rng.uniform(1, 10, m), "w_v": rng.uniform(0.5, 2, m)}
+    for k in p.params:
+        vals.setdefault(k, rng.uniform(0.1, 5))
+    return {k: np.ravel(vals[k]) for k in p.params}
+
+
+def tolerance(name, want, p, v):
+    """Float32 against float64 for one output: 1024 u of the output's scale (at least 1 for the small
+    differences x_e), widened by kappa(J)^2 for the solve and what the solve feeds."""
+    scale = max(float(np.max(np.abs(want))), 1.0 if name.startswith("x") else 1e-30)
+    tol = 1024 * U32 * scale
+    if name in ("qdd", "tau"):
+        s = np.linalg.svd(ref.jacobian(p.robot, v["q"], v["qd"])["J"], compute_uv=False)
+        tol += 64 * U32 * (s[0] / s[-1]) ** 2 * scale
+    return tol
+
+
+@pytest.mark.parametrize("rname", ROBOTS)
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_program_sequence_on_iss(controller, rname):
+    rb = load_robot(rname)
+    p = build(controller, rb, k=2)
+    assert set(p.entries) == ({"period", "refresh"} if controller != "seraji" else {"period"})
+    assert not p.image.warnings
+    for label in p.entries.values():
+        assert p.image.symbols[label].section == "text"
+    rng = np.random.default_rng(zlib.crc32(f"{controller}/{rname}".encode()))
+    gains = params(p, rng)
+    watch = [s for s, _ in p.outputs.values()] + [s for s, _ in p.state.values()]
+    q = None
+    with Session(p.image, engine="iss") as iss, BitSession(p.linked) as bits, ReferenceSession(p) as f64:
+        for s in (iss, bits, f64):
+            for k, val in gains.items():
+                s.write(p.params[k][0], val)
+            for k, val in p.initial_state().items():
+                s.write(p.state[k][0], val)
+        for i in range(4):
+            v = period_inputs(p, rng, q)
+            ins = {p.inputs[k][0]: np.ravel(val) for k, val in v.items()}
+            roles = p.calls(i)
+            assert roles == (["refresh", "period"] if controller != "seraji" and i % 2 == 0 else ["period"])
+            for role in roles:
+                r = iss.call(p.entries[role], inputs=ins, outputs=watch)
+                e = bits.call(p.entries[role], inputs=ins, outputs=watch)
+                f = f64.call(p.entries[role], inputs=ins, outputs=watch)
+                assert r.halt_reason == isa.HaltReason.HALT and r.cycles == p.cycles[role] == e.cycles
+                for sym in watch:
+                    assert np.array_equal(r.bits[sym], e.bits[sym]), f"period {i} {role}: {sym} differs"
+            for name, (sym, _) in p.outputs.items():
+                tol = tolerance(name, f.outputs[sym], p, v)
+                err = float(np.max(np.abs(r.outputs[sym] - f.outputs[sym])))
+                assert err <= tol, f"period {i}: {name} error {err:.3g} > {tol:.3g}"
+            q = v["q"] + 0.01 * v["qd"]         # the next period near this one (M, C, g one period old)
+
+
+def test_le_terms_stay_in_memory():
+    """The period entry reads M, C, g where refresh wrote them: no host round trip, and a stale
+    refresh (k > 1) gives the torque of the old terms."""
+    rb = load_robot("planar2")
+    p = build("prescribed", rb, k=3)
+    assert p.calls(0) == ["refresh", "period"] and p.calls(1) == p.calls(2) == ["period"]
+    assert p.worst_case_cycles == p.cycles["refresh"] + p.cycles["period"]
+    period = p.linked.entries["period"]
+    assert {"M", "C", "g"} <= set(period.reads) and not {"M", "C", "g"} & set(p.inputs)
+    rng = np.random.default_rng(3)
+    v0, v1 = period_inputs(p, rng), period_inputs(p, rng)
+    with Session(p.image, engine="iss") as s:
+        for k, val in params(p, rng).items():
+            s.write(p.params[k][0], val)
+        s.call("refresh", inputs={p.inputs["q"][0]: v0["q"]})
+        s.call("period", inputs={p.inputs[k][0]: np.ravel(x) for k, x in v1.items()})
+        M = s.read("v_M").reshape(2, 2)
+    want = ref.le_terms(rb, v0["q"])["M"]
+    assert np.max(np.abs(M - want)) <= 1024 * U32 * np.max(np.abs(want))
+    assert not np.allclose(want, ref.le_terms(rb, v1["q"])["M"])        # the terms of v0, not of v1
+
+
+def test_seraji_state_persists():
+    """Calling the Seraji period twice with the same inputs gives different torques (the integrals
+    advanced in RAP memory), and restoring the state restores the torque."""
+    p = build("seraji", load_robot("planar2"))
+    rng = np.random.default_rng(5)
+    v = period_inputs(p, rng)
+    ins = {p.inputs[k][0]: np.ravel(x) for k, x in v.items()}
+    with Session(p.image, engine="iss") as s:
+        for k, val in params(p, rng).items():
+            s.write(p.params[k][0], val)
+        for k, val in p.initial_state().items():
+            s.write(p.state[k][0], val)
+        t1 = s.call("period", inputs=ins, outputs=["v_tau"]).bits["v_tau"]
+        t2 = s.call("period", inputs=ins, outputs=["v_tau"]).bits["v_tau"]
+        assert not np.array_equal(t1, t2)
+        for k, val in p.initial_state().items():
+            s.write(p.state[k][0], val)
+        assert np.array_equal(s.call("period", inputs=ins, outputs=["v_tau"]).bits["v_tau"], t1)
+
+
+def test_alias_safe_store():
+    """An entry whose output replaces its input in place (x <- x + c * x) gives the graph's bits even
+    with few registers, where the scheduler must reload inputs late."""
+    g = Graph()
+    x = g.input("x", (12,))
+    w = g.input("w", (12,))
+    g.output("x", [x[i] * w[(i + 5) % 12] + x[(i + 1) % 12] * w[i] for i in range(12)])
+    prog = link([EntrySpec("step", g)], host_written=("x", "w"), nregs=6)
+    rng = np.random.default_rng(0)
+    with Session(prog.image, engine="iss") as s, BitSession(prog) as b:
+        for sess in (s, b):
+            sess.write("v_x", rng.uniform(-1, 1, 12) if sess is s else s.read("v_x"))
+            sess.write("v_w", np.linspace(0.5, 1.5, 12))
+        for _ in range(3):
+            got, want = (x.call("step", outputs=["v_x"]).bits["v_x"] for x in (s, b))
+            assert np.array_equal(got, want)
+
+
+def test_link_errors():
+    g1, g2 = Graph(), Graph()
+    g1.output("y", [g1.input("a", (2,))[0] * 2.5])
+    g2.output("z", g2.input("y", (2,)))
+    with pytest.raises(LinkError, match="variable y: shape"):
+        link([EntrySpec("e1", g1), EntrySpec("e2", g2)])
+    g3 = Graph()
+    a = g3.input("a", (2,))
+    g3.output("a", [a[0] * 3.0, 0.0])
+    with pytest.raises(LinkError, match="constant elements"):
+        link([EntrySpec("e3", g3)], host_written=("a",))
+    with pytest.raises(LinkError, match="not used"):
+        link([EntrySpec("e1", g1)], host_written=("b",))
+    assert symbol_of("q") == "v_q"
+
+
+def test_program_options_and_errors():
+    rb = load_robot("puma560")
+    with pytest.raises(ProgramError, match="unknown controller"):
+        build("pid", rb)
+    with pytest.raises(ProgramError, match="k must be"):
+        build("prescribed", rb, k=9)
+    with pytest.raises(ProgramError, match="unknown option 'gains'"):
+        build("prescribed", rb, gains=True)
+    with pytest.raises(ProgramError, match="option frame"):
+        build("prescribed", rb, frame="world")
+    with pytest.raises(ProgramError, match="tool-frame error needs"):
+        build("prescribed", load_robot("planar3"), frame="tool")
+    p = build("prescribed", load_robot("planar2"), feedforward=False)
+    assert "xdd_ff" not in p.inputs and p.options == {"feedforward": False, "frame": "base"}
+    assert set(OPTIONS) == set(CONTROLLERS)
+
+
+@pytest.mark.slow
+def test_tool_frame_program():
+    """The tool-frame error (eq. 9-11): bit-exact on the ISS and equal to the float64 reference; for
+    isotropic gains it commands the same acceleration as the base-frame law."""
+    rb = load_robot("puma560")
+    pt, pb = build("prescribed", rb, frame="tool"), build("prescribed", rb)
+    rng = np.random.default_rng(9)
+    v = period_inputs(pt, rng)
+    ins = {pt.inputs[k][0]: np.ravel(x) for k, x in v.items()}
+    gains = {"v_A": np.full(6, 30.0), "v_B": np.full(6, 11.0)}
+    out = {}
+    for name, p in (("tool", pt), ("base", pb)):
+        with Session(p.image, engine="iss") as s, BitSession(p.linked) as b, ReferenceSession(p) as f:
+            for sess in (s, b, f):
+                for k, val in gains.items():
+                    sess.write(k, val)
+                sess.call("refresh", inputs=ins)
+            r, e, fr = (x.call("period", inputs=ins, outputs=["v_xdd", "v_tau"]) for x in (s, b, f))
+            assert np.array_equal(r.bits["v_tau"], e.bits["v_tau"])
+            scale = np.max(np.abs(fr.outputs["v_xdd"]))
+            assert np.max(np.abs(r.outputs["v_xdd"] - fr.outputs["v_xdd"])) <= 1e-3 * scale
+            out[name] = fr.outputs["v_xdd"]
+    assert np.allclose(out["tool"], out["base"], rtol=1e-2, atol=1e-3 * np.max(np.abs(out["base"])))
+
+
+def test_damped_solve_matches_normal_equations():
+    J = np.array([[1.0, 0.2], [0.1, 0.9]])
+    rhs = np.array([0.3, -0.4])
+    x = damped_solve(J, rhs, 1e-6)
+    assert np.allclose((J.T @ J + 1e-6 * np.eye(2)) @ x, J.T @ rhs, atol=1e-14)
