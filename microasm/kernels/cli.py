@@ -27,9 +27,13 @@ def register(sub):
     p.add_argument("--json", action="store_true", help="print a JSON array")
     p.set_defaults(handler=cmd_robots)
 
-    p = sub.add_parser("compile", help="compile a robot kernel to .uasm",
-                       description=f"Trace KERNEL ({names}) for a robot, schedule it and write RAP assembly.")
-    p.add_argument("kernel", metavar="KERNEL")
+    p = sub.add_parser("compile", help="compile a robot kernel or a linked program to .uasm",
+                       description=f"Trace KERNEL ({names}) for a robot, schedule it and write RAP assembly. "
+                                   "KERNEL+KERNEL+... links several kernels into one program (one entry point "
+                                   "per kernel, one data layout: outputs and inputs of the same name share a "
+                                   "symbol); --program writes a control program (prescribed, force, seraji).")
+    p.add_argument("kernel", metavar="KERNEL", nargs="?")
+    p.add_argument("--program", metavar="CONTROLLER", help="a linked control program (see docs/kernels.md)")
     p.add_argument("--robot", required=True, metavar="NAME|FILE.toml")
     p.add_argument("-o", "--output", required=True, metavar="OUT.uasm")
     p.add_argument("--format", choices=list(isa.FORMATS), default="binary32")
@@ -125,6 +129,10 @@ def _compile(kernel, robot, fmt, optional=None, nregs=isa.NUM_FREGS):
 
 
 def cmd_compile(args):
+    if args.program is not None or (args.kernel and "+" in args.kernel):
+        return _compile_program(args)
+    if args.kernel is None:
+        raise UsageError("compile: give a KERNEL (or KERNEL+KERNEL..., or --program CONTROLLER)")
     spec = _kernel(args.kernel)
     robot = _robot(args.robot)
     if args.optional is not None:
@@ -145,6 +153,39 @@ def cmd_compile(args):
           f"{c['mul']} mul, {c['add']} add/sub, {c['div']} div, {c['sqrt']} sqrt, {c['sincos']} sin/cos, "
           f"{c['atan2']} atan2; inputs {', '.join(ck.inputs)}; outputs {', '.join(ck.outputs)}")
     return 0
+
+
+def _compile_program(args):
+    """``compile A+B+...`` and ``compile --program CONTROLLER``: one linked .uasm."""
+    from .compile import CompileError
+    from .programs import ProgramError, build, link_kernels, summary
+    if args.program is not None and args.kernel is not None:
+        raise UsageError("compile: give KERNEL+KERNEL... or --program, not both")
+    if args.optional is not None or args.registers != isa.NUM_FREGS:
+        raise UsageError("compile: --with and --registers apply to a single kernel, not to a linked program")
+    robot = _robot(args.robot)
+    try:
+        if args.program is not None:
+            linked, what = build(args.program, robot, args.format).linked, f"program {args.program}"
+        else:
+            linked, what = link_kernels(args.kernel.split("+"), robot, args.format), args.kernel
+    except (ProgramError, CompileError) as e:
+        raise UsageError(f"compile: {e}") from None
+    _write(args.output, linked.uasm)
+    count = len(linked.entries)
+    print(f"{args.output}: {what} for {robot.name}, {args.format}: {count} entr{'y' if count == 1 else 'ies'}")
+    print("\n".join(summary(linked)))
+    return 0
+
+
+def _write(path, text):
+    out = Path(path)
+    if not out.parent.exists():
+        raise UsageError(f"cannot write {out}: directory {out.parent} does not exist")
+    try:
+        out.write_text(text)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror}") from None
 
 
 def _read_inputs(path):

@@ -56,7 +56,7 @@ from .link import BitSession, EntrySpec, LinkError, SessionResult, _MemorySessio
 from .trace import Graph
 
 __all__ = ["CONTROLLERS", "OPTIONS", "ControlProgram", "ProgramError", "build", "ReferenceSession",
-           "BitSession", "damped_solve", "SERAJI_SCALARS"]
+           "BitSession", "damped_solve", "SERAJI_SCALARS", "link_kernels", "summary"]
 
 CONTROLLERS = ("prescribed", "force", "seraji")
 # controller -> option -> (default, allowed values or a type)
@@ -296,6 +296,33 @@ def _linked(controller, robot, fmt, opts):
         return link(specs, host_written=host, fmt=fmt, header=header)
     except LinkError as e:
         raise ProgramError(str(e)) from None
+
+
+def link_kernels(names, robot, fmt="binary32"):
+    """Kernels ``names`` (each an entry labelled by its name, with the default optional inputs)
+    linked into one program: inputs and outputs of the same name are one variable, so
+    ``le_terms`` writes the M, C, g that ``le_accumulate`` reads and ``controller`` writes the qdd it
+    reads.  The host writes the variables no entry writes."""
+    if len(set(names)) != len(names):
+        raise ProgramError(f"kernel listed twice in {'+'.join(names)}")
+    unknown = [k for k in names if k not in K.KERNELS]
+    if unknown:
+        raise ProgramError(f"unknown kernel '{unknown[0]}' (known: {', '.join(K.KERNELS)})")
+    specs = [EntrySpec(k, K.build(k, robot)) for k in names]
+    written = {v for e in specs for v in e.graph.outputs}
+    host = [v for e in specs for v in e.graph.inputs if v not in written]
+    header = (f"linked kernels {'+'.join(names)} for {robot.name} ({robot.source})",)
+    try:
+        return link(specs, host_written=list(dict.fromkeys(host)), fmt=fmt, header=header)
+    except LinkError as e:
+        raise ProgramError(str(e)) from None
+
+
+def summary(linked):
+    """One line per entry (label, cycles, what it reads and writes) for the command line."""
+    return [f"  entry {e.label}: {e.cycles} cycles (lower bound {e.compiled.lower_bound}); reads "
+            f"{', '.join(e.reads) or '-'}; writes {', '.join(e.writes)}" for e in linked.entries.values()] + \
+        ["  symbols: " + ", ".join(f"{symbol_of(v)} {list(s)}" for v, s in linked.variables.items())]
 
 
 # ----------------------------------------------------------------------------------------------
