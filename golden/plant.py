@@ -10,7 +10,8 @@ M(q) q'' = tau + J^T w_ext - (C(q, q') q' + g(q)) - tau_f(q') - G^2 Jm q''  (flo
   over the call (a zero-order hold).
 * Options: friction from the robot file (viscous + Coulomb, link side, as
   :func:`golden.robot.motor_friction_torque`; the friction is motor-side, so use it with the motor
-  armature inertia ``motor=True``, without which a light wrist link is a stiff system), motor armature inertia, per-joint torque limits (saturation), an
+  armature inertia ``motor=True``, without which a light wrist link is a stiff system), motor
+  armature inertia, per-joint torque limits (saturation), an
   unmodelled point payload in the last link's frame added at a given time (:class:`Payload`),
   a spring-damper contact wall (:class:`Wall`), encoder quantisation and seeded Gaussian sensor
   noise (:class:`Sensors`).

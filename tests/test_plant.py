@@ -91,7 +91,6 @@ def test_friction_dissipates(puma):
     g = ref.rnea(puma, Q0, np.zeros(6), np.zeros(6))["tau"]
     p = Plant(puma, Q0, qd0, friction=True, motor=True)
     p2 = Plant(puma, Q0, qd0, motor=True)
-    e0 = p.energy()
     for _ in range(20):
         p.advance(g, 2e-3)
         p2.advance(g, 2e-3)
