@@ -1,4 +1,4 @@
-"""Every kernel for both robots on the Verilator build of the RAP core: the same bits and the same
+"""Every kernel for the four built-in robots on the Verilator build of the RAP core: the same bits and the same
 cycle count as the ISS (one batch, one process launch).  Slow: ~6 s with the Verilator build
 cached (rtl/sim/verilator.py), a few minutes when it must be built."""
 
@@ -31,7 +31,7 @@ def _image_with_inputs(ck, values):
 def test_kernels_on_verilator_match_iss():
     engines = pytest.importorskip("microasm.engines")
     images = []
-    for rname in ("puma560", "stanford"):
+    for rname in ("puma560", "stanford", "planar2", "planar3"):
         rb = load_robot(rname)
         for name in KERNELS:
             ck = compile_kernel(name, rb)

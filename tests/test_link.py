@@ -223,3 +223,29 @@ def test_damped_solve_matches_normal_equations():
     rhs = np.array([0.3, -0.4])
     x = damped_solve(J, rhs, 1e-6)
     assert np.allclose((J.T @ J + 1e-6 * np.eye(2)) @ x, J.T @ rhs, atol=1e-14)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller, rname", [("prescribed", "puma560"), ("force", "planar3"),
+                                                ("seraji", "planar3"), ("seraji", "puma560")])
+def test_program_sequence_on_verilator(controller, rname):
+    """The linked program in one Verilator session (the real host bus, state carried across calls):
+    the ISS's bits and cycle counts call after call."""
+    p = build(controller, load_robot(rname), k=2)
+    rng = np.random.default_rng(zlib.crc32(f"verilator/{controller}/{rname}".encode()))
+    gains = params(p, rng)
+    watch = [s for s, _ in p.outputs.values()] + [s for s, _ in p.state.values()]
+    with Session(p.image, engine="iss") as iss, Session(p.image, engine="verilator") as rtl:
+        for s in (iss, rtl):
+            for k, val in gains.items():
+                s.write(p.params[k][0], val)
+            for k, val in p.initial_state().items():
+                s.write(p.state[k][0], val)
+        for i in range(4):
+            ins = {p.inputs[k][0]: np.ravel(val) for k, val in period_inputs(p, rng).items()}
+            for role in p.calls(i):
+                a = iss.call(p.entries[role], inputs=ins, outputs=watch)
+                b = rtl.call(p.entries[role], inputs=ins, outputs=watch)
+                assert a.cycles == b.cycles and a.flags == b.flags
+                for sym in watch:
+                    assert np.array_equal(a.bits[sym], b.bits[sym]), f"period {i} {role}: {sym}"
