@@ -171,7 +171,8 @@ class BusTransport:
         pass
 
     def stats(self):
-        """Counters: ``total_cycles`` (every clocked cycle), ``run_cycles`` (cycles clocked by g)."""
+        """Counters: ``total_cycles`` (every clocked cycle), ``run_cycles`` (cycles clocked by g),
+        ``engine_cpu_seconds`` (CPU time of a simulator process), as far as the transport knows."""
         return {}
 
     def write(self, addr, value):
@@ -280,7 +281,8 @@ class PipeTransport(BusTransport):
 
     def stats(self):
         line = self._exchange(b"s\n", 1)[0].split()
-        return {"total_cycles": int(line[1], 16), "run_cycles": int(line[2], 16)}
+        return {"total_cycles": int(line[1], 16), "run_cycles": int(line[2], 16),
+                "engine_cpu_seconds": int(line[3], 16) / 1e6}
 
     def close(self):
         if self.proc.poll() is None:

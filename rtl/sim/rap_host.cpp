@@ -9,7 +9,8 @@
 //   R A S N           burst read of N words at A, A+S, ...                  -> "V1 V2 .. VN"
 //   g N               clock until `done` is high or N cycles have passed     -> "d K" / "t K"
 //                     (K: the cycles clocked; "d" done, "t" not done within N)
-//   s                 statistics -> "s TOTAL RUN" (all cycles clocked, cycles clocked by g)
+//   s                 statistics -> "s TOTAL RUN CPU" (all cycles clocked, cycles clocked by g,
+//                     CPU time of the harness in microseconds)
 //   p                 ping -> "p"
 //   q                 quit (closes the waveform)
 // A malformed or unknown command answers "e MESSAGE" and is otherwise ignored.  The answers are
@@ -19,6 +20,7 @@
 // Options: --vcd PATH writes a waveform (the model is always built with --trace; tracing is
 // switched on only here, so traced and untraced sessions share one executable).
 #include <cstdint>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -142,7 +144,8 @@ static void command(const std::string& line) {
         return;
     }
     case 's':
-        printf("s %llx %llx\n", (unsigned long long)sim_time, (unsigned long long)run_cycles);
+        printf("s %llx %llx %llx\n", (unsigned long long)sim_time, (unsigned long long)run_cycles,
+               (unsigned long long)((double)std::clock() * 1e6 / CLOCKS_PER_SEC));
         return;
     case 'p':
         printf("p\n");
