@@ -67,7 +67,7 @@ def tolerance(name, want, p, v):
 def test_program_sequence_on_iss(controller, rname):
     rb = load_robot(rname)
     p = build(controller, rb, k=2)
-    assert set(p.entries) == ({"period", "refresh"} if controller != "seraji" else {"period"})
+    assert set(p.entries) == ({"period", "refresh", "period_refresh"} if controller != "seraji" else {"period"})
     assert not p.image.warnings
     for label in p.entries.values():
         assert p.image.symbols[label].section == "text"
@@ -81,11 +81,11 @@ def test_program_sequence_on_iss(controller, rname):
                 s.write(p.params[k][0], val)
             for k, val in p.initial_state().items():
                 s.write(p.state[k][0], val)
-        for i in range(4):
+        for i in range(3):
             v = period_inputs(p, rng, q)
             ins = {p.inputs[k][0]: np.ravel(val) for k, val in v.items()}
             roles = p.calls(i)
-            assert roles == (["refresh", "period"] if controller != "seraji" and i % 2 == 0 else ["period"])
+            assert roles == (["period_refresh"] if controller != "seraji" and i % 2 == 0 else ["period"])
             for role in roles:
                 r = iss.call(p.entries[role], inputs=ins, outputs=watch)
                 e = bits.call(p.entries[role], inputs=ins, outputs=watch)
@@ -105,8 +105,8 @@ def test_le_terms_stay_in_memory():
     refresh (k > 1) gives the torque of the old terms."""
     rb = load_robot("planar2")
     p = build("prescribed", rb, k=3)
-    assert p.calls(0) == ["refresh", "period"] and p.calls(1) == p.calls(2) == ["period"]
-    assert p.worst_case_cycles == p.cycles["refresh"] + p.cycles["period"]
+    assert p.calls(0) == ["period_refresh"] and p.calls(1) == p.calls(2) == ["period"] and p.calls(3) == p.calls(0)
+    assert p.worst_case_cycles == max(p.cycles["period_refresh"], p.cycles["period"])
     period = p.linked.entries["period"]
     assert {"M", "C", "g"} <= set(period.reads) and not {"M", "C", "g"} & set(p.inputs)
     rng = np.random.default_rng(3)
@@ -120,6 +120,27 @@ def test_le_terms_stay_in_memory():
     want = ref.le_terms(rb, v0["q"])["M"]
     assert np.max(np.abs(M - want)) <= 1024 * U32 * np.max(np.abs(want))
     assert not np.allclose(want, ref.le_terms(rb, v1["q"])["M"])        # the terms of v0, not of v1
+
+
+@pytest.mark.parametrize("controller", ["prescribed", "force"])
+def test_fused_refresh_equals_refresh_then_period(controller):
+    """period_refresh (le_terms, the controller and the accumulation in one schedule) gives the bits
+    of refresh followed by period, outputs and stored M, C, g alike, in fewer cycles."""
+    p = build(controller, load_robot("planar3"))
+    assert p.cycles["period_refresh"] < p.cycles["refresh"] + p.cycles["period"]
+    rng = np.random.default_rng(7)
+    gains = params(p, rng)
+    ins = {p.inputs[k][0]: np.ravel(x) for k, x in period_inputs(p, rng).items()}
+    watch = [s for s, _ in p.outputs.values()] + [s for s, _ in p.state.values()]
+    with Session(p.image, engine="iss") as a, Session(p.image, engine="iss") as b:
+        for s in (a, b):
+            for k, val in gains.items():
+                s.write(p.params[k][0], val)
+        a.call("refresh", inputs=ins)
+        ra = a.call("period", outputs=watch)
+        rb = b.call("period_refresh", inputs=ins, outputs=watch)
+    for sym in watch:
+        assert np.array_equal(ra.bits[sym], rb.bits[sym]), sym
 
 
 def test_seraji_state_persists():

@@ -107,9 +107,11 @@ class ControlProgram:
         return self.robot.task
 
     def calls(self, i):
-        """The roles to call in period ``i`` (from 0), in order."""
+        """The roles to call in period ``i`` (from 0), in order: ``period_refresh`` (M, C, g at the
+        current q, then the period with them, in one schedule: the same bits as ``refresh`` followed by
+        ``period``) when i % k == 0, else ``period``."""
         if "refresh" in self.entries and i % self.k == 0:
-            return ["refresh", "period"]
+            return ["period_refresh"]
         return ["period"]
 
     def period_cycles(self, i):
@@ -182,15 +184,20 @@ def _tool_frame_law(robot, g, inp):
     return {"qdd": qdd, "xdd": xdd, "xe": xe, "xde": xde_t}
 
 
-def _accumulate(robot, g, qd, qdd):
+def _accumulate(robot, g, q, qd, qdd, fused):
+    """tau = M q'' + q'^T C q' + g with M, C, g read from memory, or (``fused``: the period that
+    refreshes them) traced from ``le_terms`` in the same schedule and stored for the later periods."""
     n = robot.n
-    M = g.input("M", (n, n))
-    C = g.input("C", (n, n, n))
-    gv = g.input("g", (n,))
+    if fused:
+        M, C, gv = le_terms_traced(robot, g, q)
+        for name, v in (("M", M), ("C", C), ("g", gv)):
+            g.output(name, v)
+    else:
+        M, C, gv = g.input("M", (n, n)), g.input("C", (n, n, n)), g.input("g", (n,))
     return trace_kernel("le_accumulate", robot, g, {"M": M, "C": C, "g": gv, "qd": qd, "qdd": qdd})["tau"]
 
 
-def _prescribed_graph(robot, opts):
+def _prescribed_graph(robot, opts, fused=False):
     g = Graph()
     names = ["q", "qd", "Td", "vd", "A", "B"] + (["xdd_ff"] if opts["feedforward"] else [])
     inp = _inputs(g, robot, names)
@@ -198,13 +205,13 @@ def _prescribed_graph(robot, opts):
         c = _tool_frame_law(robot, g, inp)
     else:
         c = trace_kernel("controller", robot, g, inp)
-    tau = _accumulate(robot, g, inp["qd"], c["qdd"])
+    tau = _accumulate(robot, g, inp["q"], inp["qd"], c["qdd"], fused)
     for name, v in (("tau", tau), ("qdd", c["qdd"]), ("xe", c["xe"]), ("xde", c["xde"]), ("xdd", c["xdd"])):
         g.output(name, v)
     return g
 
 
-def _force_graph(robot, opts):
+def _force_graph(robot, opts, fused=False):
     g = Graph()
     names = ["q", "qd", "Td", "vd", "F", "Fd", "Rc", "S", "E", "A", "B"]
     inp = _inputs(g, robot, names)
@@ -216,7 +223,7 @@ def _force_graph(robot, opts):
         J, jdq, _, _ = K._error_base(robot, g, inp["q"], inp["qd"], inp["Td"], inp["vd"])
         xdd = [xdd[i] + ff[i] for i in range(robot.m)]
         fl["qdd"] = K.dls_solve(J, [xdd[i] - jdq[i] for i in range(robot.m)])
-    tau = _accumulate(robot, g, inp["qd"], fl["qdd"])
+    tau = _accumulate(robot, g, inp["q"], inp["qd"], fl["qdd"], fused)
     if opts["contact"]:
         J6, _ = rs.jacobian(robot, inp["q"], inp["qd"], g.ops)
         tau = [tau[i] + sum(J6[r][i] * inp["F"][r] for r in range(6)) for i in range(robot.n)]
@@ -289,6 +296,7 @@ def _linked(controller, robot, fmt, opts):
     specs = [EntrySpec("period", builder(robot, opts))]
     if refresh:
         specs.append(EntrySpec("refresh", _refresh_graph(robot)))
+        specs.append(EntrySpec("period_refresh", builder(robot, opts, fused=True)))
     inputs = [v for v in per_period if v in specs[0].graph.inputs]
     host = inputs + list(param_names) + (list(state_names) if controller == "seraji" else [])
     header = (f"control program {controller} for {robot.name} ({robot.source}), options {opts}",)
@@ -393,9 +401,17 @@ def _ref_seraji(p, v):
     return out
 
 
+def _fused(period):
+    def run(p, v):
+        new = _ref_refresh(p, v)
+        return {**new, **period(p, {**v, **new})}
+    return run
+
+
 _REFERENCE = {("prescribed", "period"): _ref_prescribed, ("force", "period"): _ref_force,
               ("seraji", "period"): _ref_seraji, ("prescribed", "refresh"): _ref_refresh,
-              ("force", "refresh"): _ref_refresh}
+              ("force", "refresh"): _ref_refresh, ("prescribed", "period_refresh"): _fused(_ref_prescribed),
+              ("force", "period_refresh"): _fused(_ref_force)}
 
 
 class ReferenceSession(_MemorySession):
