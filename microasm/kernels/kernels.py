@@ -17,7 +17,7 @@ from .trace import Graph
 __all__ = ["KERNELS", "KernelSpec", "build", "compile_kernel", "DLS_LAMBDA2", "input_shapes",
            "TABLE1", "PAPER_TIMES_MS", "PAPER_CLOCK_MHZ",
            "build_union", "solve_spd", "dls_solve", "c_zero_pattern", "le_terms_traced", "task_rows",
-           "trace_kernel"]
+           "trace_kernel", "seraji_step"]
 
 # Damping of the controller's solve on RAP (see docs/kernels.md): q'' = (J^T J + lambda^2 I)^-1 J^T rhs,
 # by an LDL^T factorisation without pivoting (sound: the matrix is symmetric positive definite).
@@ -300,13 +300,14 @@ def _k_force_loop(robot, g, inp, opt):
     return {"dX_F": dxf, "X_es": xes, "Xd_es": xdes, "Xdd_d": xdd, "qdd": qdd, "lambda2": DLS_LAMBDA2}
 
 
-def _seraji_step(p, state, R, Rd, Rdd, X, Xd):
+def seraji_step(p, state, R, Rd, Rdd, X=None, Xd=None, E=None, Ed=None):
     """:func:`golden.robot_scalar.seraji_step` (same operations, same summation order of F) with
     each gain element consumed by the control law right after it is computed, so that a sequential
-    evaluation keeps few values live."""
+    evaluation keeps few values live.  The errors are E = R - X, Ed = Rd - Xd, or given (``E``,
+    ``Ed``: a control program forms them from the pose as the prescribed controller does)."""
     m = len(R)
-    E = [R[k] - X[k] for k in range(m)]
-    Ed = [Rd[k] - Xd[k] for k in range(m)]
+    E = [R[k] - X[k] for k in range(m)] if E is None else E
+    Ed = [Rd[k] - Xd[k] for k in range(m)] if Ed is None else Ed
     r = [p["w_p"][k] * E[k] + p["w_v"][k] * Ed[k] for k in range(m)]
     h = 0.5 * p["dt"]
     sig = {"E": E, "Ed": Ed, "R": R, "Rd": Rd, "Rdd": Rdd}
@@ -348,7 +349,7 @@ def _k_seraji(robot, g, inp, opt):
             state[k] = inp[k]
         else:
             state[k] = [0.0] * m if k.endswith("_f") else [[0.0] * m for _ in range(m)]
-    F, gains, new = _seraji_step(p, state, inp["R"], inp["Rd"], inp["Rdd"], inp["X"], inp["Xd"])
+    F, gains, new = seraji_step(p, state, inp["R"], inp["Rd"], inp["Rdd"], inp["X"], inp["Xd"])
     out = {"F": F}
     if "J" in inp:
         J = inp["J"]

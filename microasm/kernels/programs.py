@@ -17,9 +17,12 @@
   contact wrench J^T F (option ``contact``, default True: so the force settles to F_d with the
   prescribed compliance dynamics instead of being resisted by the arm's inertia).
 * ``seraji`` — Seraji's adaptive controller (Seraji eq. 23, 39-51): the kinematics on RAP give the
-  task coordinates X and velocities X' = J q', one adaptation step (trapezoidal integrals, kept in
-  RAP memory between periods: the state variables are read and written by ``period``), the control
-  law F and tau = J^T F.  Option ``gains`` (default False) also stores the adapted gains
+  errors E (the task rows of the base-frame pose error, as the prescribed controller forms it from
+  the desired pose Td: p_d - p and vee(skew(R_d R^T)), so E = R - X to first order without any
+  coordinates of the orientation) and E' = R' - J q', one adaptation step (trapezoidal integrals,
+  kept in RAP memory between periods: the state variables are read and written by ``period``), the
+  control law F and tau = J^T F.  R, R' (the desired twist), R'' are the reference signals of the
+  feedforward terms.  Option ``gains`` (default False) also stores the adapted gains
   (``gain_f``, ``gain_Kp``, ... ``gain_A``) every period; they are G0 + k2 y + k1 I of the state.
 
 Per-period protocol (what the host does; see ``docs/kernels.md``):
@@ -51,7 +54,7 @@ from golden import robot_scalar as rs
 from rtl import isa
 
 from . import kernels as K
-from .kernels import DLS_LAMBDA2, le_terms_traced, task_rows, trace_kernel
+from .kernels import DLS_LAMBDA2, le_terms_traced, trace_kernel
 from .link import BitSession, EntrySpec, LinkError, SessionResult, _MemorySession, link, symbol_of
 from .trace import Graph
 
@@ -235,22 +238,22 @@ def _force_graph(robot, opts, fused=False):
 
 
 def _seraji_graph(robot, opts):
+    """Seraji's period: E and E' are the task rows of the base-frame pose error and of v_d - J q'
+    (as the prescribed controller forms them, so no coordinates of the orientation are needed);
+    R, R' = v_d, R'' are the reference signals of the feedforward terms (eq. 42-44)."""
     g = Graph()
     shapes = K.input_shapes(robot, "seraji")
     n, m = robot.n, robot.m
-    q, qd = g.input("q", (n,)), g.input("qd", (n,))
+    q, qd, Td = g.input("q", (n,)), g.input("qd", (n,)), g.input("Td", (4, 4))
     inp = {k: g.input(k, shapes[k]) for k in ("R", "Rd", "Rdd", "w_p", "w_v") + SERAJI_SCALARS + SERAJI_STATE}
-    _, x = rs.fk(robot, q, g.ops)
-    J, _ = rs.jacobian(robot, q, qd, g.ops)
-    Jt = task_rows(robot, J)
-    X = task_rows(robot, x)
-    Xd = [sum(Jt[r][j] * qd[j] for j in range(n)) for r in range(m)]
-    s = trace_kernel("seraji", robot, g, dict(inp, X=X, Xd=Xd, J=Jt))
-    outs = [("tau", s["tau"]), ("F", s["F"]), ("X", X), ("Xd", Xd), ("xe", [inp["R"][r] - X[r] for r in range(m)]),
-            ("xde", [inp["Rd"][r] - Xd[r] for r in range(m)])]
-    outs += [(k, s[k]) for k in SERAJI_STATE]
+    J, _, xe, xde = K._error_base(robot, g, q, qd, Td, inp["Rd"])
+    p = {k: inp[k] for k in ("w_p", "w_v") + SERAJI_SCALARS}
+    F, gains, new = K.seraji_step(p, {k: inp[k] for k in SERAJI_STATE}, inp["R"], inp["Rd"], inp["Rdd"],
+                                  E=xe, Ed=xde)
+    tau = [sum(J[r][i] * F[r] for r in range(m)) for i in range(n)]
+    outs = [("tau", tau), ("F", F), ("xe", xe), ("xde", xde)] + [(k, new[k]) for k in SERAJI_STATE]
     if opts["gains"]:
-        outs += [(f"gain_{k}", s[k]) for k in K._SERAJI_NAMES]
+        outs += [(f"gain_{k}", gains[k]) for k in K._SERAJI_NAMES]
     for name, v in outs:
         g.output(name, v)
     return g
@@ -260,7 +263,7 @@ _ROLES = {   # controller -> (period graph builder, per-period inputs, parameter
     "prescribed": (_prescribed_graph, ("q", "qd", "Td", "vd", "xdd_ff"), ("A", "B"), ("M", "C", "g"), True),
     "force": (_force_graph, ("q", "qd", "Td", "vd", "xdd_ff", "F"), ("Fd", "Rc", "S", "E", "A", "B"),
               ("M", "C", "g"), True),
-    "seraji": (_seraji_graph, ("q", "qd", "R", "Rd", "Rdd"), ("w_p", "w_v") + SERAJI_SCALARS, SERAJI_STATE,
+    "seraji": (_seraji_graph, ("q", "qd", "Td", "R", "Rd", "Rdd"), ("w_p", "w_v") + SERAJI_SCALARS, SERAJI_STATE,
                False),
 }
 
@@ -390,12 +393,13 @@ def _ref_force(p, v):
 
 def _ref_seraji(p, v):
     rb = p.robot
-    X = ref.fk(rb, v["q"])["x"]
+    err = ref.cartesian_error(rb, v["q"], v["qd"], v["Td"], v["Rd"])
     J = ref.jacobian(rb, v["q"], v["qd"])["J"]
-    Xd = J @ v["qd"]
+    xe, xde = err["xe_base"], err["xde"]
     params = {k: v[k] for k in ("w_p", "w_v") + SERAJI_SCALARS}
-    st = ref.seraji_step(params, {k: v[k] for k in SERAJI_STATE}, v["R"], v["Rd"], v["Rdd"], X, Xd)
-    out = {"tau": J.T @ st["F"], "F": st["F"], "X": X, "Xd": Xd, "xe": v["R"] - X, "xde": v["Rd"] - Xd}
+    st = ref.seraji_step(params, {k: v[k] for k in SERAJI_STATE}, v["R"], v["Rd"], v["Rdd"], v["R"] - xe,
+                         v["Rd"] - xde)
+    out = {"tau": J.T @ st["F"], "F": st["F"], "xe": xe, "xde": xde}
     out.update(st["state"])
     out.update({f"gain_{k}": st[k] for k in K._SERAJI_NAMES})
     return out
