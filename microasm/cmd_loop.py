@@ -58,8 +58,7 @@ def register(sub):
     a("--controller", default="prescribed", metavar="|".join(CONTROLLERS),
       help="; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()))
     a("--engine", default="reference", metavar="|".join(ENGINES),
-      help="reference: float64 mathematics (no cycle count); iss/amaranth/verilator: the linked "
-           "control program through a host session")
+      help="; ".join(f"{k}: {v}" for k, v in ENGINES.items()))
     a("--format", dest="fmt", default="binary32", choices=("binary32", "binary64"),
       help="RAP's number format on an engine (default binary32)")
     a("--period", type=_positive, default=2.2e-3, metavar="S", help="sampling period t_p in s (default 0.0022)")

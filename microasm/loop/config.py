@@ -28,7 +28,13 @@ TRAJECTORIES = {
     "minjerk": "minimum-jerk point to point over --move-time",
     "circle": "circle in a base plane with a superimposed orientation oscillation",
 }
-ENGINES = ("reference", "iss", "amaranth", "verilator")
+ENGINES = {
+    "reference": "float64 controller mathematics (golden.robot), no cycle count (torque applied at the sample)",
+    "float64": "the linked control program's float64 twin: the engines' protocol and cycle counts",
+    "iss": "the control program on the instruction-set simulator",
+    "amaranth": "the control program on the Amaranth RTL simulator (slow)",
+    "verilator": "the control program on the Verilator model of the RTL, through its host bus",
+}
 TIMINGS = {
     "cycles": "torque applied after the cycles RAP took at the clock (previous torque held until then)",
     "next": "torque applied at the start of the next period",

@@ -69,23 +69,21 @@ def cartesian_inertia(robot, q, rows) -> tuple[np.ndarray, np.ndarray]:
 
 
 # Seraji's adaptation gains (eq. 45-51).  The weights w_p, w_v are scaled per row by the row mass
-# mu (so a gain acts alike on a heavy position row and a light wrist row); Kp(0) = wn^2 Lambda,
-# Kv(0) = 2 zeta wn Lambda (a decoupled Cartesian PD from the nominal model that holds the arm
-# while f(t) learns gravity and A, B, C the feedforward).
-SERAJI_DEFAULTS = {"w_p": 1.0, "w_v": 0.1, "delta1": 2000.0, "delta2": 50.0, "alpha1": 0.0, "alpha2": 0.0,
-                   "beta1": 0.0, "beta2": 0.0, "nu1": 200.0, "nu2": 0.0, "gamma1": 200.0, "gamma2": 0.0,
-                   "lambda1": 200.0, "lambda2": 0.0}
+# mu (so a gain acts alike on a heavy position row and a light wrist row).  The gains start at zero
+# (as on RAP); the proportional term delta2 r of the auxiliary input f(t) is a Cartesian PD
+# (delta2 w_p mu, delta2 w_v mu) from the first period while the integrals learn gravity (f) and the
+# feedforward (C, B, A on R, R', R'').
+SERAJI_DEFAULTS = {"w_p": 1.0, "w_v": 0.07, "delta1": 4000.0, "delta2": 400.0, "alpha1": 2000.0, "alpha2": 0.0,
+                   "beta1": 200.0, "beta2": 0.0, "nu1": 20000.0, "nu2": 0.0, "gamma1": 20000.0, "gamma2": 0.0,
+                   "lambda1": 20000.0, "lambda2": 0.0}
 
 
 def seraji_params(cfg: LoopConfig, robot, q0, rows, dt: float) -> dict:
     """Seraji's parameters for the run (``cfg.seraji_gains`` overrides any entry)."""
-    lam, mu = cartesian_inertia(robot, q0, rows)
-    wn, zeta = np.asarray(cfg.wn)[list(rows)], np.asarray(cfg.zeta)[list(rows)]
+    _, mu = cartesian_inertia(robot, q0, rows)
     g = {**SERAJI_DEFAULTS, **cfg.seraji_gains}
     p = {k: float(v) for k, v in g.items() if k not in ("w_p", "w_v")}
-    p.update(dt=dt, w_p=g["w_p"] * mu, w_v=g["w_v"] * mu,
-             Kp0=np.diag(wn) @ lam @ np.diag(wn), Kv0=np.diag(np.sqrt(2.0 * zeta * wn)) @ lam @
-             np.diag(np.sqrt(2.0 * zeta * wn)))
+    p.update(dt=dt, w_p=g["w_p"] * mu, w_v=g["w_v"] * mu)
     return p
 
 
@@ -126,12 +124,8 @@ class ReferenceController(_Common):
             self.params = seraji_params(cfg, robot, q0, self.rows, self.T)
             self.state = ref.seraji_initial_state(m)
         if cfg.controller == "force":
-            self.S = np.zeros(6)
-            self.S[cfg.force_axis] = 1.0
-            self.E = np.full(6, 1.0)
-            self.E[cfg.force_axis] = cfg.compliance
-            self.Fd = np.zeros(6)
-            self.Fd[cfg.force_axis] = cfg.force
+            f = force_parameters(cfg)
+            self.S, self.E, self.Fd = f["S"], f["E"], f["Fd"]
 
     def _torque(self, n, q, qd, qdd):
         """LE torque; with k = 1 the terms are those of this very sample, i.e. RNEA."""
@@ -176,84 +170,115 @@ class ReferenceController(_Common):
         return self.velocity_loop(out, s.qd)
 
     def _seraji(self, s: Sense) -> Output:
+        """X = (p, roll, pitch, yaw) task rows and X' = J q' (as the RAP program computes them)."""
         r = self.rows
         Ts = ref.link_transforms(self.robot, s.q)
-        J = ref.jacobian_matrix(self.robot, s.q, Ts)
-        X = task_coordinates(Ts[-1], self.R0)[r]
-        Xd = (J @ s.qd)[r]
-        R = task_coordinates(s.Td, self.R0)[r]
-        res = ref.seraji_step(self.params, self.state, R, s.vd[r], s.ad[r], X, Xd)
+        J = ref.jacobian_matrix(self.robot, s.q, Ts)[r]
+        X = seraji_reference(Ts[-1])[r]
+        res = ref.seraji_step(self.params, self.state, seraji_reference(s.Td)[r], s.vd[r], s.ad[r], X, J @ s.qd)
         self.state = res["state"]
-        tau = J[r].T @ res["F"]
-        gains_now = {k: float(np.linalg.norm(res[k])) for k in ("f", "Kp", "Kv")}
-        return Output(tau, None, None, gains_now)
+        return Output(J.T @ res["F"], None, None, {k: float(np.linalg.norm(res[k])) for k in ref.SERAJI_GAINS})
 
 
 class SessionController(_Common):
-    """The control program (``microasm.kernels.programs.build``) on an engine, through a
-    :class:`microasm.host.Session`: per period the host writes the sensors and desired values,
-    calls the refresh entry every k periods and the period entry every period, reads the torque."""
+    """The linked control program (:func:`microasm.kernels.programs.build`) on an engine through a
+    :class:`microasm.host.Session` -- or, for engine ``float64``, on the program's float64 twin
+    (:class:`microasm.kernels.programs.ReferenceSession`: the same protocol, the same cycle counts).
+
+    Protocol (the program's docstring): the gains once (``params``) and the initial state; every
+    period the sensors and desired values (``inputs``), then the roles of ``calls(n)`` (the fused
+    refresh + period every k periods), then the torque (``outputs``)."""
 
     def __init__(self, cfg, robot, rows, q0, R0):
         super().__init__(cfg, robot, rows, q0, R0)
-        from microasm.host import Session
         from microasm.kernels import programs
+        opts = {"prescribed": {"feedforward": cfg.feedforward, "frame": cfg.frame},
+                "force": {"feedforward": cfg.feedforward, "contact": True},
+                "seraji": {"gains": True}}[cfg.controller]
         try:
-            self.prog = programs.build(cfg.controller, robot, fmt=cfg.fmt, k=cfg.k)
-        except (ValueError, KeyError) as exc:
+            self.prog = programs.build(cfg.controller, robot, fmt=cfg.fmt, k=cfg.k, **opts)
+        except programs.ProgramError as exc:
             raise LoopError(f"cannot build the {cfg.controller} program for {robot.name}: {exc}") from None
-        self.session = Session(self.prog.image, engine=cfg.engine).__enter__()
-        self.inputs = dict(self.prog.inputs)
-        self.out_names = [k for k in ("tau", "qdd") if k in self.prog.outputs]
-        const = {"A": self.A, "B": self.B}
-        if cfg.controller == "seraji":
-            const.update(seraji_params(cfg, robot, q0, self.rows, self.T))
-        if cfg.controller == "force":
-            S = np.zeros(6)
-            S[cfg.force_axis] = 1.0
-            E = np.ones(6)
-            E[cfg.force_axis] = cfg.compliance
-            Fd = np.zeros(6)
-            Fd[cfg.force_axis] = cfg.force
-            const.update(S=S, E=E, Fd=Fd, Rc=np.eye(3))
-        self.const = {k: v for k, v in const.items() if k in self.inputs}
-        self._write(self.const)
-
-    def _write(self, values: dict):
-        for name, v in values.items():
-            sym, shape = self.inputs[name]
-            self.session.write(sym, np.broadcast_to(np.asarray(v, dtype=np.float64)
-                                                   if np.ndim(v) else np.full(1, v), shape).ravel()
-                               if np.size(v) != math.prod(shape) else np.asarray(v, dtype=np.float64).ravel())
-
-    def _call(self, role: str):
-        from microasm.host import SessionFault
+        if cfg.engine == "float64":
+            self.session = programs.ReferenceSession(self.prog)
+        else:
+            from microasm.host import Session
+            self.session = Session(self.prog.image, engine=cfg.engine)
         try:
-            return self.session.call(self.prog.entries[role], outputs=[])
-        except SessionFault as exc:
-            raise LoopError(str(exc)) from None
+            self._write_once(cfg, robot, q0)
+        except BaseException:
+            self.close()
+            raise
+        self.want = [k for k in ("tau", "qdd", "F") + tuple(f"gain_{g}" for g in ref.SERAJI_GAINS)
+                     if k in self.prog.outputs]
+
+    def _write_once(self, cfg, robot, q0):
+        r = self.rows
+        values = {"A": self.A[r], "B": self.B[r]}
+        if cfg.controller == "force":
+            values.update(force_parameters(cfg))
+        if cfg.controller == "seraji":
+            values.update(seraji_params(cfg, robot, q0, r, self.T))
+        values.update(self.prog.initial_state())
+        table = {**self.prog.params, **self.prog.state}
+        for name, (sym, shape) in table.items():
+            if name in values:
+                self.session.write(sym, np.broadcast_to(np.asarray(values[name], dtype=np.float64), shape).ravel())
+            elif name in self.prog.params:
+                raise LoopError(f"the {cfg.controller} program wants a parameter '{name}' the loop does not know")
+
+    @property
+    def worst_case_cycles(self):
+        return self.prog.worst_case_cycles
+
+    def _inputs(self, s: Sense) -> dict:
+        r = self.rows
+        vals = {"q": s.q, "qd": s.qd, "Td": s.Td, "vd": s.vd[r], "xdd_ff": s.ad[r], "F": s.F}
+        if self.cfg.controller == "seraji":
+            vals.update(R=seraji_reference(s.Td)[r], Rd=s.vd[r], Rdd=s.ad[r])
+        return {sym: np.asarray(vals[name], dtype=np.float64).ravel() for name, (sym, _) in self.prog.inputs.items()}
 
     def period(self, n: int, s: Sense) -> Output:
-        r = self.rows
-        vals = {"q": s.q, "qd": s.qd, "Td": s.Td, "vd": s.vd,
-                "xdd_ff": s.ad if self.cfg.feedforward else np.zeros(6), "F": s.F}
-        if self.cfg.controller == "seraji":
-            Ts = ref.link_transforms(self.robot, s.q)
-            vals.update(X=task_coordinates(Ts[-1], self.R0)[r], R=task_coordinates(s.Td, self.R0)[r],
-                        Rd=s.vd[r], Rdd=s.ad[r])
-        self._write({k: v for k, v in vals.items() if k in self.inputs})
+        from microasm.host import SessionFault
+        inputs = self._inputs(s)
         cycles = 0
-        if "refresh" in self.prog.entries and n % self.cfg.k == 0:
-            cycles += self._call("refresh").cycles
-        res = self._call("period")
-        cycles += res.cycles
-        outs = {k: self.session.read(self.prog.outputs[k][0]) for k in self.out_names}
-        out = Output(np.asarray(outs["tau"], dtype=np.float64)[:self.robot.n], cycles, outs.get("qdd"),
-                     {"tau_bits": self.session.read_bits(self.prog.outputs["tau"][0])})
+        roles = self.prog.calls(n)
+        try:
+            for i, role in enumerate(roles):
+                last = i == len(roles) - 1
+                res = self.session.call(self.prog.entries[role], inputs=inputs if i == 0 else None,
+                                        outputs=[self.prog.outputs[k][0] for k in self.want] if last else [])
+                cycles += res.cycles
+        except SessionFault as exc:
+            raise LoopError(f"RAP fault in period {n}: {exc}") from None
+        sym = {k: self.prog.outputs[k][0] for k in self.want}
+        tau = np.asarray(res.outputs[sym["tau"]], dtype=np.float64)
+        extra = {"tau_bits": tuple(int(b) for b in res.bits[sym["tau"]])}
+        for g in ref.SERAJI_GAINS:
+            if f"gain_{g}" in sym:
+                extra[g] = float(np.linalg.norm(res.outputs[sym[f"gain_{g}"]]))
+        out = Output(tau, cycles, res.outputs[sym["qdd"]] if "qdd" in sym else None, extra)
         return self.velocity_loop(out, s.qd)
 
     def close(self):
-        self.session.__exit__(None, None, None)
+        close = getattr(self.session, "close", None)
+        if close:
+            close()
+
+
+def force_parameters(cfg) -> dict:
+    """The force loop's constants: selection S (1 on the wall axis), stiffness E, desired wrench
+    Fd (frame C = base), Rc = I."""
+    S, E, Fd = np.zeros(6), np.ones(6), np.zeros(6)
+    S[cfg.force_axis] = 1.0
+    E[cfg.force_axis] = cfg.compliance
+    Fd[cfg.force_axis] = cfg.force
+    return {"S": S, "E": E, "Fd": Fd, "Rc": np.eye(3)}
+
+
+def seraji_reference(T) -> np.ndarray:
+    """Seraji's Cartesian coordinates of a pose: (p, roll, pitch, yaw), as RAP computes X."""
+    return np.concatenate([T[:3, 3], ref.rpy_from_R(T[:3, :3])])
 
 
 def make_controller(cfg, robot, rows, q0, R0):

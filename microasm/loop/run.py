@@ -136,8 +136,8 @@ def _check_budget(cfg, cycles):
         return
     budget = cfg.period * cfg.clock_mhz * 1e6
     if cycles > budget:
-        raise LoopError(f"the {cfg.controller} program takes {cycles} cycles, more than the period "
-                        f"{cfg.period * 1e3:g} ms allows at {cfg.clock_mhz:g} MHz ({int(budget)} cycles)")
+        raise LoopError(f"the {cfg.controller} program takes {cycles} cycles per period, more than "
+                        f"t_p = {cfg.period * 1e3:g} ms allows at {cfg.clock_mhz:g} MHz ({int(budget)} cycles)")
 
 
 def run(cfg: LoopConfig, csv_path=None, progress: bool = True) -> LoopResult:
@@ -156,8 +156,8 @@ def run(cfg: LoopConfig, csv_path=None, progress: bool = True) -> LoopResult:
 def _loop(cfg, robot, rows, T0, traj, plant, ctrl, csv_path, progress):
     from .controllers import task_coordinates
     N = int(round(cfg.duration / cfg.period))
+    _check_budget(cfg, getattr(ctrl, "worst_case_cycles", None))
     warm = ctrl.period(0, Sense(0.0, plant.q.copy(), plant.qd.copy(), T0, np.zeros(6), np.zeros(6), np.zeros(6)))
-    _check_budget(cfg, warm.cycles)
     tau_prev = warm.tau
     R0 = T0[:3, :3]
     rec = {k: [] for k in ("e", "x", "xd", "tau", "q", "cycles", "force")}
@@ -215,11 +215,11 @@ def _loop(cfg, robot, rows, T0, traj, plant, ctrl, csv_path, progress):
                      *(np.array(rec[k]) for k in ("e", "x", "xd", "tau", "q", "cycles", "force")),
                      extra={k: np.array(v) for k, v in extra.items()}, tau_bits=bits,
                      wall_time=time.perf_counter() - t_start)
-    res.summary = summarise(res, warm.cycles)
+    res.summary = summarise(res)
     return res
 
 
-def summarise(res: LoopResult, warm_cycles=None) -> dict:
+def summarise(res: LoopResult) -> dict:
     """Per task axis: prescribed, sampled (ZOH) and measured zeta / wn (step responses), steady-state
     and RMS error; peak torque per joint; the cycle budget."""
     cfg = res.cfg
