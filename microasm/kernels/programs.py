@@ -6,8 +6,9 @@
 * ``prescribed`` — prescribed error dynamics (RAP paper eq. 21-22) and the Lagrange-Euler torque
   tau = M q'' + q'^T C q' + g.  Entries: ``period`` (kinematics, Cartesian error, the commanded
   acceleration A x_e + B x'_e (+ x''_ff), the damped solve for q'', the accumulation of tau, in one
-  schedule) and ``refresh`` (``le_terms``: M, C, g at the current q, kept in RAP memory for the
-  period entry).  Options: ``feedforward`` (default True: the desired acceleration ``xdd_ff`` is
+  schedule), ``refresh`` (``le_terms``: M, C, g at the current q, kept in RAP memory for the
+  period entry) and ``period_refresh`` (both in one schedule: the bits of ``refresh`` then
+  ``period``, in fewer cycles).  Options: ``feedforward`` (default True: the desired acceleration ``xdd_ff`` is
   an input added to the feedback), ``frame`` ("base", default, or "tool": the error and the gains
   in the end-effector frame as eq. 9-11 form it; spatial arms only).  The base frame is the
   default because the trajectories, the gains and the measured responses are all per base axis:
@@ -29,9 +30,9 @@ Per-period protocol (what the host does; see ``docs/kernels.md``):
 
 1. Once: write every ``params`` variable (gains) and every ``initial_state()`` variable.
 2. Period i: write the ``inputs`` of that period (sensors q, q'; desired pose, twist, acceleration;
-   the measured wrench for ``force``), call the entries ``calls(i)`` in order (``["refresh",
-   "period"]`` when i % k == 0, else ``["period"]``; Seraji: ``["period"]``), read ``outputs``
-   (tau and what the loop reports).  The cycles of period i are the sum of those calls'
+   the measured wrench for ``force``), call the entries ``calls(i)`` in order (``["period_refresh"]``
+   when i % k == 0, else ``["period"]``; Seraji: ``["period"]``), read ``outputs`` (tau and what
+   the loop reports).  The cycles of period i are the sum of those calls'
    (``period_cycles(i)``; ``worst_case_cycles``).
 
 Variables are data symbols ``v_<name>`` (``inputs``, ``params``, ``outputs``, ``state`` map a name to
