@@ -52,21 +52,31 @@ def params(p, rng):
 
 
 def tolerance(name, want, p, v):
-    """Float32 against float64 for one output: 1024 u of the output's scale (at least 1 for the small
-    differences x_e), widened by kappa(J)^2 for the solve and what the solve feeds."""
+    """The program's format against float64 for one output: 1024 u of the output's scale (at least 1
+    for the small differences x_e), widened by kappa(J)^2 for the solve and what the solve feeds."""
+    u = 2.0 ** -isa.FORMATS[p.fmt].precision
     scale = max(float(np.max(np.abs(want))), 1.0 if name.startswith("x") else 1e-30)
-    tol = 1024 * U32 * scale
+    tol = 1024 * u * scale
     if name in ("qdd", "tau"):
         s = np.linalg.svd(ref.jacobian(p.robot, v["q"], v["qd"])["J"], compute_uv=False)
-        tol += 64 * U32 * (s[0] / s[-1]) ** 2 * scale
+        tol += 64 * u * (s[0] / s[-1]) ** 2 * scale
     return tol
 
 
 @pytest.mark.parametrize("rname", ROBOTS)
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_program_sequence_on_iss(controller, rname):
+    run_sequence(controller, rname, "binary32")
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_program_sequence_binary64(controller):
+    run_sequence(controller, "planar2", "binary64")
+
+
+def run_sequence(controller, rname, fmt):
     rb = load_robot(rname)
-    p = build(controller, rb, k=2)
+    p = build(controller, rb, fmt=fmt, k=2)
     assert set(p.entries) == ({"period", "refresh", "period_refresh"} if controller != "seraji" else {"period"})
     assert not p.image.warnings
     for label in p.entries.values():
