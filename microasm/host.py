@@ -56,6 +56,7 @@ answers (``g`` on hardware is "poll STATUS.done at most n times").  Pass it as
 lines over the harness's stdin/stdout (the protocol is documented in ``rtl/sim/rap_host.cpp``).
 """
 
+import functools
 import os
 import select
 import signal
@@ -304,11 +305,17 @@ def _host_source():
 
 def host_executable(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
     """The interactive harness for one RAP configuration, built with tracing support (switched on
-    at run time by ``--vcd``); cached by content."""
+    at run time by ``--vcd``); cached by content on disk, and per process."""
+    fmt = isa.FORMATS[fmt] if isinstance(fmt, str) else fmt
+    return _host_executable(fmt.name, ucode_depth, dmem_depth)
+
+
+@functools.cache
+def _host_executable(fname, ucode_depth, dmem_depth):
     from rtl.sim.verilator import build_executable
 
     from .engines import CFLAGS
-    fmt = isa.FORMATS[fmt] if isinstance(fmt, str) else fmt
+    fmt = isa.FORMATS[fname]
     text = verilog_text(fmt, ucode_depth, dmem_depth, sim=True)
     return build_executable(f"rap-host-{fmt.short}-u{ucode_depth}-d{dmem_depth}", {"rap.v": text}, "rap",
                             _host_source(), cflags=CFLAGS, verilator_flags=("--trace",))

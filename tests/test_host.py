@@ -13,9 +13,9 @@ import pytest
 
 from microasm.assembler import assemble_file
 from microasm.engines import EngineError, run_image
-from microasm.host import Session, SessionFault, decode, encode
+from microasm.host import BusTransport, PipeTransport, Session, SessionFault, decode, encode, host_executable
 from rtl import isa
-from rtl.isa import HaltReason, RoundingMode
+from rtl.isa import CSR, HaltReason, RoundingMode
 
 from .conftest import EXAMPLES
 
@@ -74,7 +74,8 @@ def test_examples_match_one_shot(example, engine):
         assert np.array_equal(r.outputs[name], decode(r.bits[name], img.fmt), equal_nan=True)
 
 
-@pytest.mark.parametrize("example", ["norm3.uasm"])
+@pytest.mark.slow
+@pytest.mark.parametrize("example", EXAMPLE_FILES)
 def test_example_amaranth_matches_one_shot(example):
     img = assemble_file(EXAMPLES / example)
     entry = next(n for n, s in img.symbols.items() if s.section == "text" and s.address == img.entry)
@@ -84,12 +85,6 @@ def test_example_amaranth_matches_one_shot(example):
     for name in data_symbols(img):
         s = img.symbols[name]
         assert r.bits[name].tolist() == ref.dmem[s.address:s.address + s.size], name
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("example", [e for e in EXAMPLE_FILES if e != "norm3.uasm"])
-def test_examples_amaranth_match_one_shot(example):
-    test_example_amaranth_matches_one_shot(example)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -164,6 +159,52 @@ def test_first_call_of_each_entry_matches_one_shot():
         ref = one_shot(img, w, entry)
         r = session_run(img, "iss", w, entry)
         assert (r.cycles, r.halt_pc, r.flags) == (ref.cycles, ref.halt_pc, ref.flags)
+
+
+class Recorder(BusTransport):
+    """A transport that passes every batch on to another and keeps it."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.zeroed = inner, inner.name, inner.zeroed
+        self.batches = []
+
+    def execute(self, ops):
+        self.batches.append(list(ops))
+        return self.inner.execute(ops)
+
+    def close(self):
+        self.inner.close()
+
+
+def region_of(addr):
+    for name, (base, bits) in isa.HOST_REGION.items():
+        if base <= addr < base + (1 << bits):
+            return name, addr - base
+    raise AssertionError(f"address {addr:#x} is in no host region")
+
+
+def test_bus_traffic_verilator():
+    """A call is one batch (one pipe round trip) of host-bus operations: data-window writes and
+    reads, CSR writes of CYCLE_LIMIT/START_PC/CTRL, CSR reads of STATUS/CYCLES/HALT_PC/FLAGS."""
+    img = assemble_file(STATE)
+    rec = Recorder(PipeTransport([host_executable(img.fmt)]))
+    with Session(img, rec) as s:
+        assert s.engine == "verilator"
+        load = rec.batches[0]
+        assert {region_of(op[1])[0] for op in load if op[0] in "wW"} == {"ucode", "dmem", "csr"}
+        for k in range(3):
+            n = len(rec.batches)
+            r = s.call("step", inputs={"x": 1.0}, outputs=["y", "acc"], cycle_limit=1000 + k)
+            assert r.halt_reason == HaltReason.HALT and len(rec.batches) == n + 1
+            ops = rec.batches[-1]
+            csr_w = [CSR(region_of(op[1])[1]) for op in ops if op[0] == "w"]
+            assert csr_w == [CSR.CYCLE_LIMIT, CSR.START_PC, CSR.CTRL]
+            csr_r = [CSR(region_of(op[1])[1]) for op in ops if op[0] == "r"]
+            assert csr_r == [CSR.STATUS, CSR.CYCLES, CSR.HALT_PC, CSR.FLAGS]
+            bursts = [(op[0], region_of(op[1])) for op in ops if op[0] in "WR"]
+            addr = {n: img.symbols[n].address << 1 for n in ("x", "y", "acc")}
+            assert bursts == [("W", ("dmem", addr["x"])), ("R", ("dmem", addr["y"])), ("R", ("dmem", addr["acc"]))]
+            assert [op[0] for op in ops].count("g") == 1
 
 
 def test_hang_aborted_and_session_usable_verilator():
