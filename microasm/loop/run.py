@@ -51,6 +51,7 @@ class LoopResult:
     extra: dict = field(default_factory=dict)   # per-period series (e.g. Seraji's gain norms)
     tau_bits: list = field(default_factory=list)
     wall_time: float = 0.0
+    cpu_time: float = 0.0      # this process's CPU time over the periods (an engine's own process excluded)
     summary: dict = field(default_factory=dict)
 
 
@@ -167,7 +168,7 @@ def _loop(cfg, robot, rows, T0, traj, plant, ctrl, csv_path, progress):
     if writer:
         writer.writerow(_csv_header(robot.n))
     bar = _Progress(N, progress)
-    t_start = time.perf_counter()
+    t_start, c_start = time.perf_counter(), time.process_time()
     try:
         for n in range(N):
             t = n * cfg.period
@@ -214,7 +215,7 @@ def _loop(cfg, robot, rows, T0, traj, plant, ctrl, csv_path, progress):
     res = LoopResult(cfg, robot.name, rows, np.arange(N) * cfg.period,
                      *(np.array(rec[k]) for k in ("e", "x", "xd", "tau", "q", "cycles", "force")),
                      extra={k: np.array(v) for k, v in extra.items()}, tau_bits=bits,
-                     wall_time=time.perf_counter() - t_start)
+                     wall_time=time.perf_counter() - t_start, cpu_time=time.process_time() - c_start)
     res.summary = summarise(res)
     return res
 
@@ -254,7 +255,8 @@ def summarise(res: LoopResult) -> dict:
             "peak_torque": [float(v) for v in np.max(np.abs(res.tau), axis=0)],
             "cycles_worst": worst, "cycles_budget": int(budget),
             "slack": None if worst is None else float(1.0 - worst / budget),
-            "delay": delay, "periods_per_second": len(res.t) / res.wall_time if res.wall_time else math.inf}
+            "delay": delay, "periods_per_second": len(res.t) / res.wall_time if res.wall_time else math.inf,
+            "periods_per_cpu_second": len(res.t) / res.cpu_time if res.cpu_time else math.inf}
 
 
 def _tracking(res):

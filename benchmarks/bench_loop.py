@@ -1,0 +1,85 @@
+"""Closed-loop speed: periods per second on each engine, for the controller alone and for the whole
+loop (controller + plant + bookkeeping).
+
+    python benchmarks/bench_loop.py [--engines reference,float64,iss,verilator] [--controller prescribed]
+                                    [--robot puma560] [--periods 200] [--json sim_out/bench_loop.json]
+
+"controller" times one period of RAP's work as the host sees it (write the sensors, call the entries,
+read the torque) on the engine, at sampled arm states of a step response; "loop" times
+``microasm.loop.run`` end to end (the plant integrates 4 RK4 steps per period in Python).
+Goals for a binary32 PUMA 560 period (issue 9): reference >= 2,000/s, ISS >= 300/s, Verilator >= 500/s
+(controller periods per wall-clock second; the CPU-second rates, this process only -- a Verilator
+model's own process is not counted -- are the figures to trust on a shared machine).
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from golden import robot as ref  # noqa: E402
+from microasm.loop import LoopConfig, run  # noqa: E402
+from microasm.loop.config import load, start_pose  # noqa: E402
+from microasm.loop.controllers import Sense, make_controller  # noqa: E402
+
+GOALS = {"reference": 2000.0, "iss": 300.0, "verilator": 500.0}
+
+
+def controller_rate(cfg, periods):
+    """(wall, CPU) periods per second of the controller alone."""
+    robot = load(cfg)
+    q0 = start_pose(cfg, robot)
+    T0 = ref.fk(robot, q0)["T"]
+    rows = list(robot.task)
+    ctrl = make_controller(cfg, robot, rows, q0, T0[:3, :3])
+    rng = np.random.default_rng(0)
+    senses = [Sense(0.0, q0 + rng.normal(0, 0.01, robot.n), rng.normal(0, 0.1, robot.n), T0, np.zeros(6),
+                    np.zeros(6), np.zeros(6)) for _ in range(periods)]
+    try:
+        ctrl.period(0, senses[0])                     # warm up (first Verilator call starts the process)
+        t, c = time.perf_counter(), time.process_time()
+        for n, s in enumerate(senses):
+            ctrl.period(n, s)
+        return periods / (time.perf_counter() - t), periods / (time.process_time() - c)
+    finally:
+        if hasattr(ctrl, "close"):
+            ctrl.close()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--engines", default="reference,float64,iss,verilator")
+    ap.add_argument("--controller", default="prescribed", choices=("prescribed", "force", "seraji"))
+    ap.add_argument("--robot", default="puma560")
+    ap.add_argument("--format", default="binary32", choices=("binary32", "binary64"))
+    ap.add_argument("--k", type=int, default=1)
+    ap.add_argument("--periods", type=int, default=200)
+    ap.add_argument("--json", metavar="PATH")
+    args = ap.parse_args(argv)
+    out = {}
+    for engine in args.engines.split(","):
+        cfg = LoopConfig(robot=args.robot, controller=args.controller, engine=engine, fmt=args.format, k=args.k,
+                         trajectory="circle" if args.controller == "seraji" else "step")
+        c_wall, c_cpu = controller_rate(cfg, args.periods)
+        cfg.duration = args.periods * cfg.period
+        res = run(cfg, progress=False)
+        s = res.summary
+        goal = GOALS.get(engine)
+        out[engine] = {"controller_per_s": c_wall, "controller_per_cpu_s": c_cpu,
+                       "loop_per_s": s["periods_per_second"], "loop_per_cpu_s": s["periods_per_cpu_second"],
+                       "goal": goal, "cycles": s["cycles_worst"]}
+        verdict = "" if goal is None else ("  goal met" if c_wall >= goal else f"  goal {goal:.0f}/s NOT met")
+        print(f"{engine:<10} controller {c_wall:8.1f}/s wall {c_cpu:8.1f}/s CPU   loop {s['periods_per_second']:7.1f}"
+              f"/s wall {s['periods_per_cpu_second']:7.1f}/s CPU   cycles {s['cycles_worst']}{verdict}", flush=True)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
