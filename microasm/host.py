@@ -189,8 +189,9 @@ def _answers(op):
 
 class PipeTransport(BusTransport):
     """The text protocol of ``rtl/sim/rap_host.cpp`` over a child process's stdin/stdout.  Every
-    wait is bounded by ``timeout`` seconds without progress; a child that exits, crashes or
-    goes silent raises :class:`EngineError` with the tail of its stderr (the child is killed)."""
+    wait is bounded by ``timeout`` seconds without progress (an answer, or, on Linux, CPU time
+    used by the child: a long run is not a hang); a child that exits, crashes or goes silent
+    raises :class:`EngineError` with the tail of its stderr (the child is killed)."""
 
     zeroed = True
     name = "verilator"
@@ -202,6 +203,7 @@ class PipeTransport(BusTransport):
                                      stderr=self._err, bufsize=0)
         self._buf = b""
         self._dead = None
+        self._last_cpu = None
 
     def execute(self, ops):
         lines = []
@@ -265,10 +267,21 @@ class PipeTransport(BusTransport):
                 if self.proc.poll() is not None:
                     self._fail("exited")
                 if time.monotonic() - last > self.timeout:
-                    self._fail(f"gave no answer within {self.timeout:g} s")
+                    cpu = self._cpu()
+                    if cpu is None or cpu == self._last_cpu:
+                        self._fail(f"gave no answer within {self.timeout:g} s")
+                    self._last_cpu, last = cpu, time.monotonic()      # still computing: a long run
         if len(lines) > want:
             self._fail(f"answered {len(lines)} lines, {want} expected")
         return lines
+
+    def _cpu(self):
+        """The child's CPU time in clock ticks (Linux /proc), None where unknown."""
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            return None
 
     def _fail(self, what):
         if self.proc.poll() is None:
@@ -563,6 +576,9 @@ class Session:
         self.counters = _Counters()
         mode = int(self.rounding) | (4 if self.ftz else 0)
         if isinstance(engine, BusTransport):
+            if vcd is not None:
+                raise ValueError("Session: vcd is an option of the amaranth and verilator engines, "
+                                 "not of a given transport")
             self.engine = engine.name
             self._b = _BusBackend(engine, image, mode, self.cycle_limit)
         elif engine == "iss":
