@@ -51,6 +51,11 @@ def task_full6(robot: Robot, v) -> np.ndarray:
     return out
 
 
+def _cross(a, b):
+    """The cross product of two 3-vectors (the operations of ``numpy.cross``, without its overhead)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _vec(x, n=None, name="array"):
     a = np.asarray(x, dtype=np.float64)
     if a.ndim != 1 or (n is not None and a.shape[0] != n):
@@ -138,7 +143,7 @@ def jacobian_matrix(robot: Robot, q, Ts=None) -> np.ndarray:
     for i, link in enumerate(robot.links):
         z, o = Ts[i][:3, 2], Ts[i][:3, 3]
         if link.revolute:
-            J[:3, i] = np.cross(z, pn - o)
+            J[:3, i] = _cross(z, pn - o)
             J[3:, i] = z
         else:
             J[:3, i] = z
@@ -166,12 +171,12 @@ def jdot_qd(robot: Robot, q, qd, Ts=None) -> np.ndarray:
         for j in range(i):
             zj, oj = Ts[j][:3, 2], Ts[j][:3, 3]
             if robot.links[j].revolute:
-                o_dot += np.cross(zj, o - oj) * qd[j]
+                o_dot += _cross(zj, o - oj) * qd[j]
             else:
                 o_dot += zj * qd[j]
-        z_dot = np.cross(w, z)
+        z_dot = _cross(w, z)
         if link.revolute:
-            out[:3] += (np.cross(z_dot, pn - o) + np.cross(z, pn_dot - o_dot)) * qd[i]
+            out[:3] += (_cross(z_dot, pn - o) + _cross(z, pn_dot - o_dot)) * qd[i]
             out[3:] += z_dot * qd[i]
             w = w + z * qd[i]
         else:
@@ -327,16 +332,16 @@ def rnea(robot: Robot, q, qd, qdd, gravity=None, motor=False, friction=False) ->
         Ri, oi = Ts[i + 1][:3, :3], Ts[i + 1][:3, 3]
         r = oi - o_prev
         if link.revolute:
-            wd = wd + z * qdd[i] + np.cross(w, z) * qd[i]
+            wd = wd + z * qdd[i] + _cross(w, z) * qd[i]
             w = w + z * qd[i]
-            a = a + np.cross(wd, r) + np.cross(w, np.cross(w, r))
+            a = a + _cross(wd, r) + _cross(w, _cross(w, r))
         else:
-            a = a + np.cross(wd, r) + np.cross(w, np.cross(w, r)) + 2 * np.cross(w, z) * qd[i] + z * qdd[i]
+            a = a + _cross(wd, r) + _cross(w, _cross(w, r)) + 2 * _cross(w, z) * qd[i] + z * qdd[i]
         rc = Ri @ np.asarray(link.com)
-        ac = a + np.cross(wd, rc) + np.cross(w, np.cross(w, rc))
+        ac = a + _cross(wd, rc) + _cross(w, _cross(w, rc))
         Ib = Ri @ np.asarray(link.inertia) @ Ri.T
         F.append(link.mass * ac)
-        N.append(Ib @ wd + np.cross(w, Ib @ w))
+        N.append(Ib @ wd + _cross(w, Ib @ w))
         c.append(oi + rc)
         o.append(oi)
     tau = np.zeros(n)
@@ -344,7 +349,7 @@ def rnea(robot: Robot, q, qd, qdd, gravity=None, motor=False, friction=False) ->
     nm = np.zeros(3)
     for i in range(n - 1, -1, -1):
         o_prev, z = Ts[i][:3, 3], Ts[i][:3, 2]
-        nm = nm + np.cross(o[i] - o_prev, f) + N[i] + np.cross(c[i] - o_prev, F[i])
+        nm = nm + _cross(o[i] - o_prev, f) + N[i] + _cross(c[i] - o_prev, F[i])
         f = f + F[i]
         tau[i] = nm @ z if robot.links[i].revolute else f @ z
     if motor or friction:
@@ -395,14 +400,14 @@ def le_terms(robot: Robot, q, gravity=None, motor=False) -> dict:
         UJ = [U[j][i] @ Jp[j] for i in range(j + 1)]
         for i in range(j + 1):
             for k in range(j + 1):
-                M[i, k] += np.sum(UJ[k] * U[j][i])               # tr(U_jk J U_ji^T)
+                M[i, k] += np.vdot(UJ[k], U[j][i])               # tr(U_jk J U_ji^T)
             rbar = np.append(np.asarray(robot.links[j].com), 1.0)
             gv[i] -= robot.links[j].mass * (gt @ U[j][i] @ rbar)
         for k in range(j + 1):
             for m_ in range(k, j + 1):
                 Ujkm_J = D[k] @ D[m_] @ Ts[j + 1] @ Jp[j]
                 for i in range(j + 1):
-                    v = np.sum(Ujkm_J * U[j][i])
+                    v = np.vdot(Ujkm_J, U[j][i])
                     C[i, k, m_] += v
                     if m_ != k:
                         C[i, m_, k] += v
