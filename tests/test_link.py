@@ -280,3 +280,27 @@ def test_program_sequence_on_verilator(controller, rname):
                 assert a.cycles == b.cycles and a.flags == b.flags
                 for sym in watch:
                     assert np.array_equal(a.bits[sym], b.bits[sym]), f"period {i} {role}: {sym}"
+
+
+def test_seraji_gains_option():
+    """gains=True stores the adapted gains: bit-exact, and equal to k2 y + k1 I of the stored state
+    (zero initial gains) in float64 within float32 rounding."""
+    p = build("seraji", load_robot("planar2"), gains=True)
+    m = p.robot.m
+    assert p.outputs["gain_Kp"][1] == (m, m) and p.outputs["gain_f"][1] == (m,)
+    rng = np.random.default_rng(11)
+    gains = params(p, rng)
+    ins = {p.inputs[k][0]: np.ravel(x) for k, x in period_inputs(p, rng).items()}
+    watch = [s for s, _ in p.outputs.values()] + [s for s, _ in p.state.values()]
+    with Session(p.image, engine="iss") as s, BitSession(p.linked) as b:
+        for x in (s, b):
+            for k, val in gains.items():
+                x.write(p.params[k][0], val)
+            for k, val in p.initial_state().items():
+                x.write(p.state[k][0], val)
+        for _ in range(2):
+            r, e = (x.call("period", inputs=ins, outputs=watch) for x in (s, b))
+            assert all(np.array_equal(r.bits[k], e.bits[k]) for k in watch)
+    k1, k2 = gains["alpha1"][0], gains["alpha2"][0]
+    want = k2 * r.outputs["v_y_Kp"] + k1 * r.outputs["v_I_Kp"]
+    assert np.max(np.abs(r.outputs["v_gain_Kp"] - want)) <= 1024 * U32 * np.max(np.abs(want))
