@@ -3,6 +3,7 @@ PUMA 560 `controller` kernel, as `microasm compile controller --robot puma560`),
 Verilator call costs beyond the cycles RAP runs (bus transfers, the pipe round trip, Python).
 
     python benchmarks/bench_session.py [--calls N] [--engines iss,verilator,amaranth]
+    python benchmarks/bench_session.py --program prescribed [--k 4]    # periods/s of a control program
 
 Per engine: calls/s, wall time per call, RAP cycles per call; for the bus engines the bus cycles
 per call (input writes, CSR accesses, output reads).  For Verilator, also the simulation speed on
@@ -68,6 +69,33 @@ def bench_calls(engine, ck, img, entry, n):
     return row
 
 
+def bench_program(engine, controller, k, n):
+    """Periods per second of a linked control program (microasm.kernels.programs), following its
+    per-period protocol: write the inputs, call the entries of ``calls(i)``, read the outputs."""
+    from microasm.kernels import programs
+    p = programs.build(controller, load_robot("puma560"), fmt="binary32", k=k)
+    rng = np.random.default_rng(2)
+    with Session(p.image, engine) as s:
+        for sym, shape in p.params.values():
+            s.write(sym, np.full(int(np.prod(shape)), 10.0))
+        for name, v in p.initial_state().items():
+            s.write(p.state[name][0], np.ravel(v))
+        outs = [sym for sym, _ in p.outputs.values()]
+        t, cycles = time.perf_counter(), 0
+        for i in range(n):
+            vals = {"q": 0.3 + 0.01 * rng.standard_normal(6), "qd": 0.1 * rng.standard_normal(6),
+                    "Td": np.eye(4), "vd": np.zeros(6), "xdd_ff": np.zeros(6), "F": np.zeros(6)}
+            inputs = {sym: np.ravel(vals[name]) for name, (sym, _) in p.inputs.items()}
+            roles = p.calls(i)
+            for j, role in enumerate(roles):
+                r = s.call(p.entries[role], inputs=inputs if j == 0 else None,
+                           outputs=outs if j == len(roles) - 1 else ())
+                cycles += r.cycles
+        dt = time.perf_counter() - t
+    print(f"{engine:>10}: {controller} k={k}: {n / dt:9.1f} periods/s  {1e3 * dt / n:8.3f} ms/period  "
+          f"{cycles / n:.0f} cycles/period on average ({n} periods)")
+
+
 def verilator_speed(cycles=2_000_000):
     """Cycles per wall-clock and per CPU second of the interactive harness on one long run (a loop
     stopped by CYCLE_LIMIT)."""
@@ -87,7 +115,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=None, help="calls per engine (default: per engine)")
     ap.add_argument("--engines", default="iss,verilator,amaranth")
+    ap.add_argument("--program", choices=("prescribed", "force", "seraji"), default=None,
+                    help="measure periods/s of this control program instead of calls/s of the kernel")
+    ap.add_argument("--k", type=int, default=4, help="LE-term refresh interval of --program")
     args = ap.parse_args(argv)
+    if args.program:
+        for engine in args.engines.split(","):
+            bench_program(engine, args.program, args.k, args.calls or DEFAULT_CALLS[engine])
+        return None
     ck, img, entry = kernel()
     print(f"program: controller kernel, puma560, binary32: {len(img.ucode)} microinstructions, "
           f"{ck.cycles} cycles; inputs {', '.join(ck.inputs)}; outputs {', '.join(ck.outputs)}")

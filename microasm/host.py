@@ -182,6 +182,16 @@ class BusTransport:
     def read(self, addr):
         return self.execute([("r", addr)])[0]
 
+    def write_burst(self, addr, stride, values):
+        self.execute([("W", addr, stride, list(values))])
+
+    def read_burst(self, addr, stride, n):
+        return self.execute([("R", addr, stride, n)])[0]
+
+    def run(self, n):
+        """Clock until ``done`` or ``n`` cycles: (done, cycles clocked)."""
+        return self.execute([("g", n)])[0]
+
 
 def _answers(op):
     return op[0] in "rRg"

@@ -324,3 +324,18 @@ def test_encoding():
     assert decode(encode(x, F64F), F64F).tolist() == x.tolist()
     assert decode(encode(x, F32F), F32F).tolist() == x.astype(F32).astype(np.float64).tolist()
 
+
+
+def test_transport_operations_amaranth():
+    """The BusTransport primitives on their own: CSR and data-window accesses by isa address."""
+    from microasm.host import AmaranthTransport
+    fmt = isa.FORMATS["binary32"]
+    t = AmaranthTransport(fmt, 64, 64)
+    try:
+        assert t.read(isa.HOST_REGION["csr"][0] | CSR.ID) == isa.MAGIC | fmt.width
+        base = isa.HOST_REGION["dmem"][0]
+        t.write_burst(base | (5 << 1), 2, [7, 8, 9])
+        assert t.read_burst(base | (4 << 1), 2, 5) == [0, 7, 8, 9, 0]
+        assert t.run(10) == (False, 10)          # never started: not done
+    finally:
+        t.close()
