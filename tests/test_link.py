@@ -217,23 +217,22 @@ def test_program_options_and_errors():
         build("prescribed", rb, gains=True)
     with pytest.raises(ProgramError, match="option frame"):
         build("prescribed", rb, frame="world")
-    with pytest.raises(ProgramError, match="tool-frame error needs"):
-        build("prescribed", load_robot("planar3"), frame="tool")
     p = build("prescribed", load_robot("planar2"), feedforward=False)
     assert "xdd_ff" not in p.inputs and p.options == {"feedforward": False, "frame": "base"}
     assert set(OPTIONS) == set(CONTROLLERS)
 
 
-@pytest.mark.slow
-def test_tool_frame_program():
+@pytest.mark.parametrize("rname", ["planar3", pytest.param("puma560", marks=pytest.mark.slow)])
+def test_tool_frame_program(rname):
     """The tool-frame error (eq. 9-11): bit-exact on the ISS and equal to the float64 reference; for
-    isotropic gains it commands the same acceleration as the base-frame law."""
-    rb = load_robot("puma560")
+    isotropic gains it commands the same acceleration as the base-frame law (for a planar arm the
+    task rows are closed under the tool's rotation about z)."""
+    rb = load_robot(rname)
     pt, pb = build("prescribed", rb, frame="tool"), build("prescribed", rb)
     rng = np.random.default_rng(9)
     v = period_inputs(pt, rng)
     ins = {pt.inputs[k][0]: np.ravel(x) for k, x in v.items()}
-    gains = {"v_A": np.full(6, 30.0), "v_B": np.full(6, 11.0)}
+    gains = {"v_A": np.full(rb.m, 30.0), "v_B": np.full(rb.m, 11.0)}
     out = {}
     for name, p in (("tool", pt), ("base", pb)):
         with Session(p.image, engine="iss") as s, BitSession(p.linked) as b, ReferenceSession(p) as f:

@@ -10,7 +10,7 @@
   period entry) and ``period_refresh`` (both in one schedule: the bits of ``refresh`` then
   ``period``, in fewer cycles).  Options: ``feedforward`` (default True: the desired acceleration ``xdd_ff`` is
   an input added to the feedback), ``frame`` ("base", default, or "tool": the error and the gains
-  in the end-effector frame as eq. 9-11 form it; spatial arms only).  The base frame is the
+  in the end-effector frame as eq. 9-11 form it, the gains on its task rows).  The base frame is the
   default because the trajectories, the gains and the measured responses are all per base axis:
   with the tool frame the gain matrix seen from the base rotates with the tool, and a non-isotropic
   A or B couples the base axes.
@@ -175,17 +175,20 @@ def _refresh_graph(robot):
 
 def _tool_frame_law(robot, g, inp):
     """Eq. 9-11 in the end-effector frame: x_e from T^-1 T_d, x'_e = diag(R^T, R^T)(v_d - J q'), the
-    acceleration A x_e + B x'_e rotated into the base frame (+ x''_ff, base)."""
-    T, _, J, jdq, xe, _, xde = K._error(robot, g, inp["q"], inp["qd"], inp["Td"], inp["vd"])
+    gains on the task rows of those, A x_e + B x'_e rotated into the base frame (+ x''_ff, base);
+    for m < 6 the desired twist's other rows are zero and the gains' other rows are zero."""
+    T, _, J, jdq, xe, _, xde = K._error(robot, g, inp["q"], inp["qd"], inp["Td"], K._full6(robot, inp["vd"]))
     R = [row[:3] for row in T]
     xde_t = K._mtv(R, xde[:3]) + K._mtv(R, xde[3:])
     A, B = inp["A"], inp["B"]
-    a = [A[i] * xe[i] + B[i] * xde_t[i] for i in range(6)]
-    xdd = K._mv(R, a[:3]) + K._mv(R, a[3:])
+    a = [0.0] * 6
+    for k, i in enumerate(robot.task):
+        a[i] = A[k] * xe[i] + B[k] * xde_t[i]
+    xdd = K.task_rows(robot, K._mv(R, a[:3]) + K._mv(R, a[3:]))
     if "xdd_ff" in inp:
-        xdd = [xdd[i] + inp["xdd_ff"][i] for i in range(6)]
-    qdd = K.dls_solve(J, [xdd[i] - jdq[i] for i in range(6)])
-    return {"qdd": qdd, "xdd": xdd, "xe": xe, "xde": xde_t}
+        xdd = [xdd[k] + inp["xdd_ff"][k] for k in range(robot.m)]
+    qdd = K.dls_solve(K.task_rows(robot, J), [xdd[k] - jdq[i] for k, i in enumerate(robot.task)])
+    return {"qdd": qdd, "xdd": xdd, "xe": K.task_rows(robot, xe), "xde": K.task_rows(robot, xde_t)}
 
 
 def _accumulate(robot, g, q, qd, qdd, fused):
@@ -275,8 +278,6 @@ def build(controller, robot, fmt="binary32", k=1, **options) -> ControlProgram:
     opts = _check_options(controller, k, options)
     if fmt not in isa.FORMATS:
         raise ProgramError(f"unknown format '{fmt}' (known: {', '.join(isa.FORMATS)})")
-    if controller == "prescribed" and opts["frame"] == "tool" and robot.m != 6:
-        raise ProgramError(f"the tool-frame error needs a spatial task (m = 6); {robot.name} has m = {robot.m}")
     _, per_period, param_names, state_names, _ = _ROLES[controller]
     linked = _linked(controller, robot, fmt, tuple(sorted(opts.items())))
     period = linked.entries["period"].graph
@@ -360,14 +361,27 @@ def _ref_tau(v, qdd):
     return v["M"] @ qdd + np.einsum("ijk,j,k->i", v["C"], v["qd"], v["qd"]) + v["g"]
 
 
+def _ref_tool_frame(rb, v):
+    """(x_e, x'_e, A x_e + B x'_e in the base frame): the tool-frame law of the RAP program."""
+    Ts = ref.link_transforms(rb, v["q"])
+    R, pos = Ts[-1][:3, :3], Ts[-1][:3, 3]
+    Td = np.asarray(v["Td"], dtype=np.float64)
+    dT = np.eye(4)
+    dT[:3, :3], dT[:3, 3] = R.T @ Td[:3, :3], R.T @ (Td[:3, 3] - pos)
+    xe = ref.differential_motion(dT)
+    xde = _rot6(R.T, ref.task_full6(rb, v["vd"]) - ref.jacobian_matrix(rb, v["q"], Ts) @ v["qd"])
+    rows = list(rb.task)
+    a = np.zeros(6)
+    a[rows] = v["A"] * xe[rows] + v["B"] * xde[rows]
+    return xe[rows], xde[rows], _rot6(R, a)[rows]
+
+
 def _ref_prescribed(p, v):
     rb = p.robot
     err = ref.cartesian_error(rb, v["q"], v["qd"], v["Td"], v["vd"])
     jac = ref.jacobian(rb, v["q"], v["qd"])
     if p.options["frame"] == "tool":
-        R = err["T"][:3, :3]
-        xe, xde = err["xe"], _rot6(R.T, err["xde"])
-        xdd = _rot6(R, v["A"] * xe + v["B"] * xde)
+        xe, xde, xdd = _ref_tool_frame(rb, v)
     else:
         xe, xde = err["xe_base"], err["xde"]
         xdd = v["A"] * xe + v["B"] * xde
