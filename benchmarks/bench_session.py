@@ -81,7 +81,8 @@ def bench_program(engine, controller, k, n):
         for name, v in p.initial_state().items():
             s.write(p.state[name][0], np.ravel(v))
         outs = [sym for sym, _ in p.outputs.values()]
-        t, cycles = time.perf_counter(), 0
+        e0 = s.stats().get("engine_cpu_seconds", 0.0)
+        t, c, cycles = time.perf_counter(), time.process_time(), 0
         for i in range(n):
             vals = {"q": 0.3 + 0.01 * rng.standard_normal(6), "qd": 0.1 * rng.standard_normal(6),
                     "Td": np.eye(4), "vd": np.zeros(6), "xdd_ff": np.zeros(6), "F": np.zeros(6)}
@@ -91,9 +92,12 @@ def bench_program(engine, controller, k, n):
                 r = s.call(p.entries[role], inputs=inputs if j == 0 else None,
                            outputs=outs if j == len(roles) - 1 else ())
                 cycles += r.cycles
-        dt = time.perf_counter() - t
+        dt, dc = time.perf_counter() - t, time.process_time() - c
+        de = s.stats().get("engine_cpu_seconds", 0.0) - e0
     print(f"{engine:>10}: {controller} k={k}: {n / dt:9.1f} periods/s  {1e3 * dt / n:8.3f} ms/period  "
           f"{cycles / n:.0f} cycles/period on average ({n} periods)")
+    print(f"{'':>10}  CPU per period: Python {1e3 * dc / n:.3f} ms, harness {1e3 * de / n:.3f} ms "
+          f"-> {n / (dc + de):.0f} periods per CPU-second")
 
 
 def verilator_speed(cycles=2_000_000):
