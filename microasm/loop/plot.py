@@ -39,7 +39,7 @@ def _response(ax, res: LoopResult):
 def _errors(ax, res):
     for r in res.rows:
         ax.plot(res.t, 1e3 * res.e[:, r], lw=0.9, label=f"{AXES[r]} ({_UNITS[AXES[r]]})")
-    ax.set_title("Cartesian error x_d - x_a (base frame, linear below 1 um / 1 urad)")
+    ax.set_title("Cartesian error x_d - x_a (base frame; symlog)")
     ax.set_ylabel("mm / mrad")
     ax.set_yscale("symlog", linthresh=1e-3)
     ax.legend(fontsize=7, ncol=3)
@@ -96,7 +96,7 @@ def _deviation(ax, res):
     ax.legend(fontsize=7)
 
 
-def plot(res: LoopResult, path) -> None:
+def plot(res: LoopResult, path, dpi: int = 90) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -113,5 +113,5 @@ def plot(res: LoopResult, path) -> None:
     fig.suptitle(f"{res.robot_name}: {cfg.controller} on {cfg.engine}, t_p = {cfg.period * 1e3:g} ms, "
                  f"k = {cfg.k}, {cfg.trajectory}", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
