@@ -64,7 +64,7 @@ import subprocess
 import tempfile
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -567,7 +567,6 @@ class _BusBackend:
 class _Counters:
     calls: int = 0
     seconds: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
 class Session:
@@ -585,37 +584,36 @@ class Session:
         self.max_cycles = max_cycles
         self.counters = _Counters()
         mode = int(self.rounding) | (4 if self.ftz else 0)
+        self.engine = engine.name if isinstance(engine, BusTransport) else engine
+        self._b = self._backend(engine, mode, vcd, timeout)
+        self._closed = False
+
+    def _backend(self, engine, mode, vcd, timeout):
+        image = self.image
+        if engine == "iss":
+            if vcd is not None:
+                raise ValueError("Session: vcd needs the amaranth or verilator engine")
+            return _IssBackend(image, self.rounding, self.ftz)
         if isinstance(engine, BusTransport):
             if vcd is not None:
                 raise ValueError("Session: vcd is an option of the amaranth and verilator engines, "
                                  "not of a given transport")
-            self.engine = engine.name
-            self._b = _BusBackend(engine, image, mode, self.cycle_limit)
-        elif engine == "iss":
-            if vcd is not None:
-                raise ValueError("Session: vcd needs the amaranth or verilator engine")
-            self.engine = engine
-            self._b = _IssBackend(image, self.rounding, self.ftz)
+            t = engine
         elif engine == "amaranth":
-            self.engine = engine
             t = AmaranthTransport(self.fmt, image.ucode_depth, image.dmem_depth, vcd=vcd)
-            self._b = _BusBackend(t, image, mode, self.cycle_limit)
         elif engine == "verilator":
-            self.engine = engine
-            exe = host_executable(self.fmt, image.ucode_depth, image.dmem_depth)
-            argv = [exe]
+            argv = [host_executable(self.fmt, image.ucode_depth, image.dmem_depth)]
             if vcd is not None:
                 Path(vcd).parent.mkdir(parents=True, exist_ok=True)
                 argv += ["--vcd", vcd]
             t = PipeTransport(argv, timeout=timeout)
-            try:
-                self._b = _BusBackend(t, image, mode, self.cycle_limit)
-            except BaseException:
-                t.close()
-                raise
         else:
             raise ValueError(f"Session: unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
-        self._closed = False
+        try:
+            return _BusBackend(t, image, mode, self.cycle_limit)
+        except BaseException:
+            t.close()
+            raise
 
     @staticmethod
     def _check_limit(limit, what):
