@@ -86,6 +86,7 @@ def register(sub):
     a("--move-time", type=_positive, default=0.5, metavar="S", help="minimum-jerk move time (default 0.5)")
     a("--radius", type=_positive, default=0.05, metavar="M", help="circle radius (default 0.05)")
     a("--circle-period", type=_positive, default=2.0, metavar="S", help="circle revolution time (default 2)")
+    a("--substeps", type=int, default=4, metavar="N", help="plant: RK4 steps per period (default 4)")
     a("--payload", type=_payload, metavar="KG@T", help="unmodelled payload of KG added at time T s")
     a("--friction", action="store_true", help="plant: friction and motor armature inertia from the robot file")
     a("--tau-limit", type=float, default=0.0, metavar="NM", help="plant: torque limit per joint (default none)")
@@ -112,7 +113,8 @@ def _config(args):
                       move_time=args.move_time, radius=args.radius, circle_period=args.circle_period,
                       payload=args.payload, friction=friction, motor=friction, tau_limit=args.tau_limit,
                       encoder_counts=args.encoder_counts, noise_q=args.noise[0], noise_qd=args.noise[1],
-                      seed=args.seed, force=args.force, force_axis="xyz".index(args.force_axis))
+                      seed=args.seed, force=args.force, force_axis="xyz".index(args.force_axis),
+                      substeps=args.substeps)
 
 
 def _run(args):

@@ -116,6 +116,8 @@ class LoopConfig:
             raise LoopError("gains: zeta and wn must be six positive numbers")
         if self.payload is not None and (self.payload[0] < 0 or self.payload[1] < 0):
             raise LoopError("--payload: mass and time must be >= 0")
+        if not 1 <= self.substeps <= 1000:
+            raise LoopError(f"--substeps must be 1 to 1000, got {self.substeps}")
         if self.force_axis not in (0, 1, 2):
             raise LoopError(f"force axis must be 0, 1 or 2 (x, y, z), got {self.force_axis}")
 

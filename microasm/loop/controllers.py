@@ -164,6 +164,9 @@ class ReferenceController(_Common):
                                  self.A[r], self.B[r])
             J = ref.jacobian_matrix(self.robot, s.q)
             qdd = res["qdd"]
+            if self.cfg.feedforward:       # the desired acceleration added to eq. 28's, as on RAP
+                jac = ref.jacobian(self.robot, s.q, s.qd)
+                qdd = ref.solve_acceleration(jac["J"], res["Xdd_d"] + s.ad[r] - jac["Jdot_qd"])[0]
             out = Output(self._torque(n, s.q, s.qd, qdd) + J.T @ s.F, None, qdd, {"lambda2": res["lambda2"]})
         else:
             out = self._seraji(s)
@@ -203,7 +206,10 @@ class SessionController(_Common):
             self.session = programs.ReferenceSession(self.prog)
         else:
             from microasm.host import Session
-            self.session = Session(self.prog.image, engine=cfg.engine)
+            try:
+                self.session = Session(self.prog.image, engine=cfg.engine)
+            except (OSError, RuntimeError) as exc:
+                raise LoopError(f"cannot start the {cfg.engine} engine: {exc}") from None
         try:
             self._write_once(cfg, robot, q0)
         except BaseException:
