@@ -291,18 +291,22 @@ def test_bad_arguments():
         s.read("x")
 
 
-def test_rounding_and_ftz_reach_the_engine():
-    """MODE is written once at open: the same call under RTZ and RNE differs where it must."""
+@pytest.mark.parametrize("engine", ["iss", "verilator"])
+def test_rounding_and_ftz_reach_the_engine(engine):
+    """MODE is written once at open: the same calls under RNE, RTZ and fast mode give the one-shot
+    path's bits, and differ where they must."""
     img = assemble_file(STATE)
     out = {}
-    for rm in ("rne", "rtz"):
-        with Session(img, "iss", rounding=rm) as s:
-            s.call("init", inputs={"x": 0.1})
-            out[rm] = s.call("step", inputs={"x": 0.1}, outputs=["acc"])
-        ref = one_shot(img, {"x": encode([0.1], img.fmt), "acc": encode([0.1], img.fmt)}, "step",
-                       rounding=RoundingMode[rm.upper()])
-        assert out[rm].bits["acc"].tolist() == [ref.dmem[img.symbols["acc"].address]]
-    assert out["rne"].bits["acc"].tolist() != out["rtz"].bits["acc"].tolist()
+    for rm, ftz, x in (("rne", False, 0.1), ("rtz", False, 0.1), ("rne", False, 1e-39), ("rne", True, 1e-39)):
+        with Session(img, engine, rounding=rm, ftz=ftz) as s:
+            s.call("init", inputs={"x": x})
+            r = s.call("step", inputs={"x": x}, outputs=["acc"])
+        w = {"x": encode([x], img.fmt), "acc": encode([x], img.fmt)}
+        ref = one_shot(img, w, "step", rounding=RoundingMode[rm.upper()], ftz=ftz)
+        assert r.bits["acc"].tolist() == [ref.dmem[img.symbols["acc"].address]] and r.flags == ref.flags
+        out[rm, ftz, x] = r.bits["acc"].tolist()
+    assert out["rne", False, 0.1] != out["rtz", False, 0.1]
+    assert out["rne", False, 1e-39] != out["rne", True, 1e-39] == [0]
 
 
 @pytest.mark.slow
