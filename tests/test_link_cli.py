@@ -37,7 +37,7 @@ def test_compile_program(capsys, tmp_path):
     assert rc == 0, err
     p = build("prescribed", load_robot("planar2"))
     assert out.read_text() == p.uasm
-    assert f"entry period: {p.cycles['period']} cycles" in text and "2 entries" in text
+    assert f"entry period: {p.cycles['period']} cycles" in text and f"{len(p.entries)} entries" in text
     img = assemble_file(out)
     assert img.ucode == p.image.ucode and img.data == p.image.data
 
