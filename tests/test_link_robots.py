@@ -75,3 +75,47 @@ def test_planar_arms(name, axes):
     # gravity acts in the plane: g(q) is not zero, and the z row of a planar Jacobian is
     assert np.max(np.abs(ref.le_terms(r, q)["g"])) > 1.0
     assert np.max(np.abs(ref.jacobian_matrix(r, q)[2])) == 0.0
+
+
+def redundant_arm():
+    """planar3 with the task (x, y): n = 3 joints for m = 2 coordinates."""
+    from importlib import resources
+    text = resources.files("golden.robots").joinpath("planar3.toml").read_text()
+    return parse_robot(text.replace('task = ["x", "y", "rz"]', 'task = ["x", "y"]'), "redundant.toml")
+
+
+def test_redundant_arm_controller_and_program():
+    """A redundant arm (n > m): the controller kernel and the prescribed program on the ISS equal
+    their graphs bit for bit and the float64 reference (the minimum-norm solution, and the program's
+    damped solve) within float32 bounds."""
+    from microasm.host import Session
+    from microasm.kernels.kernels import compile_kernel, sample_inputs
+    from microasm.kernels.link import BitSession
+    from microasm.kernels.programs import ReferenceSession, build
+    from microasm.kernels.runner import assemble, decode, expected_bits, run_compiled
+    from rtl import isa
+    rb = redundant_arm()
+    assert (rb.n, rb.m) == (3, 2)
+    F = isa.FORMATS["binary32"]
+    u = 2.0 ** -F.precision
+    ck = compile_kernel("controller", rb)
+    img = assemble(ck)
+    v = sample_inputs("controller", rb, np.random.default_rng(8))
+    outs, res = run_compiled(ck, v, image=img)
+    assert res.cycles == ck.cycles
+    exp = expected_bits(ck, v)
+    assert all(list(outs[k]) == list(exp[k]) for k in outs)
+    want = ref.controller(rb, v["q"], v["qd"], v["Td"], v["vd"], v["A"], v["B"])["qdd"]
+    s = np.linalg.svd(ref.jacobian(rb, v["q"], v["qd"])["J"], compute_uv=False)
+    tol = (64 * u * (s[0] / s[-1]) ** 2 + 1e-6 / s[-1] ** 2) * np.max(np.abs(want))
+    assert np.max(np.abs(decode(outs["qdd"], F, (3,)) - want)) <= tol
+    p = build("prescribed", rb)
+    ins = {"v_q": v["q"], "v_qd": v["qd"], "v_Td": v["Td"], "v_vd": v["vd"], "v_xdd_ff": np.zeros(2)}
+    with Session(p.image, engine="iss") as a, BitSession(p.linked) as b, ReferenceSession(p) as f:
+        for x in (a, b, f):
+            x.write("v_A", v["A"])
+            x.write("v_B", v["B"])
+        r, e, w = (x.call("period_refresh", inputs=ins, outputs=["v_qdd", "v_tau"]) for x in (a, b, f))
+    assert np.array_equal(r.bits["v_qdd"], e.bits["v_qdd"]) and np.array_equal(r.bits["v_tau"], e.bits["v_tau"])
+    scale = np.max(np.abs(w.outputs["v_qdd"]))
+    assert np.max(np.abs(r.outputs["v_qdd"] - w.outputs["v_qdd"])) <= 64 * u * (s[0] / s[-1]) ** 2 * scale

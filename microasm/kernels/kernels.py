@@ -135,8 +135,15 @@ def solve_spd(N, b):
 
 
 def dls_solve(J, rhs, lam2=DLS_LAMBDA2):
-    """q'' = (J^T J + lambda^2 I)^-1 J^T rhs (J: m rows of n)."""
+    """q'' = (J^T J + lambda^2 I)^-1 J^T rhs (J: m rows of n).  For a redundant arm (m < n) as
+    J^T (J J^T + lambda^2 I)^-1 rhs, the same vector: J^T J is singular there, and the n x n system's
+    null-space eigenvalue lambda^2 would amplify rounding by |J|^2 / lambda^2."""
     m, n = len(J), len(J[0])
+    if m < n:
+        N = [[sum(J[i][k] * J[j][k] for k in range(n)) + (lam2 if i == j else 0.0) for j in range(m)]
+             for i in range(m)]
+        y = solve_spd(N, rhs)
+        return [sum(J[k][i] * y[k] for k in range(m)) for i in range(n)]
     N = [[sum(J[k][i] * J[k][j] for k in range(m)) + (lam2 if i == j else 0.0) for j in range(n)]
          for i in range(n)]
     b = [sum(J[k][i] * rhs[k] for k in range(m)) for i in range(n)]

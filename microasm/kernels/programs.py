@@ -343,8 +343,12 @@ def summary(linked):
 # ----------------------------------------------------------------------------------------------
 
 def damped_solve(J, rhs, lam2=DLS_LAMBDA2):
-    """q'' = (J^T J + lambda^2 I)^-1 J^T rhs in float64: the solve the RAP programs perform."""
+    """q'' = (J^T J + lambda^2 I)^-1 J^T rhs in float64: the solve the RAP programs perform (for
+    m < n rows as J^T (J J^T + lambda^2 I)^-1 rhs, as they do)."""
     J = np.asarray(J, dtype=np.float64)
+    m, n = J.shape
+    if m < n:
+        return J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(m), np.asarray(rhs, dtype=np.float64))
     return np.linalg.solve(J.T @ J + lam2 * np.eye(J.shape[1]), J.T @ np.asarray(rhs, dtype=np.float64))
 
 
