@@ -83,7 +83,7 @@ class LoopConfig:
     motor: bool = False
     tau_limit: float = 0.0              # N m, 0 = none
     payload: tuple | None = None        # (kg, s)
-    payload_point: tuple = (0.0, 0.0, 0.05)
+    payload_point: tuple = (0.0, 0.0, 0.0)   # last link's frame: the tool point
     encoder_counts: int = 0
     noise_q: float = 0.0
     noise_qd: float = 0.0

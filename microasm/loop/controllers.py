@@ -73,9 +73,9 @@ def cartesian_inertia(robot, q, rows) -> tuple[np.ndarray, np.ndarray]:
 # (as on RAP); the proportional term delta2 r of the auxiliary input f(t) is a Cartesian PD
 # (delta2 w_p mu, delta2 w_v mu) from the first period while the integrals learn gravity (f) and the
 # feedforward (C, B, A on R, R', R'').
-SERAJI_DEFAULTS = {"w_p": 1.0, "w_v": 0.07, "delta1": 4000.0, "delta2": 400.0, "alpha1": 2000.0, "alpha2": 0.0,
-                   "beta1": 200.0, "beta2": 0.0, "nu1": 20000.0, "nu2": 0.0, "gamma1": 20000.0, "gamma2": 0.0,
-                   "lambda1": 20000.0, "lambda2": 0.0}
+SERAJI_DEFAULTS = {"w_p": 1.0, "w_v": 0.1, "delta1": 4000.0, "delta2": 400.0, "alpha1": 2000.0, "alpha2": 0.0,
+                   "beta1": 200.0, "beta2": 0.0, "nu1": 1000.0, "nu2": 0.0, "gamma1": 20000.0, "gamma2": 0.0,
+                   "lambda1": 4000.0, "lambda2": 0.0}
 
 
 def seraji_params(cfg: LoopConfig, robot, q0, rows, dt: float) -> dict:
