@@ -52,8 +52,10 @@ answers in order, one per reading op (``r``, ``R``, ``g``); ``zeroed`` says whet
 are known to hold zeros (a fresh simulator: the loader then skips zero lanes).  A UART bridge to
 an FPGA is one more class: encode the batch as frames, send them in one write, decode the
 answers (``g`` on hardware is "poll STATUS.done at most n times").  Pass it as
-``Session(image, engine=my_transport)``.  :class:`PipeTransport` is the Verilator one: text
-lines over the harness's stdin/stdout (the protocol is documented in ``rtl/sim/rap_host.cpp``).
+``Session(image, engine=my_transport)``.  :class:`LineTransport` speaks the text protocol of
+``rtl/sim/rap_host.cpp`` (documented there) over any pair of file descriptors, so a bridge whose
+far end speaks it needs no new class (``LineTransport(fd, fd)`` on an opened serial port);
+:class:`PipeTransport` is it over the Verilator harness's stdin/stdout, with crash detection.
 """
 
 import functools
@@ -74,7 +76,8 @@ from rtl.isa import CSR, HaltReason, RoundingMode
 
 from .engines import DEFAULT_MAX_CYCLES, EngineError, verilog_text
 
-__all__ = ["Session", "SessionFault", "CallResult", "BusTransport", "PipeTransport", "AmaranthTransport",
+__all__ = ["Session", "SessionFault", "CallResult", "BusTransport", "LineTransport", "PipeTransport",
+           "AmaranthTransport",
            "ENGINES", "host_executable"]
 
 ENGINES = ("iss", "amaranth", "verilator")
@@ -197,44 +200,39 @@ def _answers(op):
     return op[0] in "rRg"
 
 
-class PipeTransport(BusTransport):
-    """The text protocol of ``rtl/sim/rap_host.cpp`` over a child process's stdin/stdout.  Every
-    wait is bounded by ``timeout`` seconds without progress (an answer, or, on Linux, CPU time
-    used by the child: a long run is not a hang); a child that exits, crashes or goes silent
-    raises :class:`EngineError` with the tail of its stderr (the child is killed)."""
+def _encode_op(op):
+    kind = op[0]
+    if kind == "w":
+        return f"w {op[1]:x} {op[2]:x}"
+    if kind == "W":
+        return f"W {op[1]:x} {op[2]:x} {len(op[3]):x} " + " ".join(format(int(v), "x") for v in op[3])
+    if kind == "r":
+        return f"r {op[1]:x}"
+    if kind == "R":
+        return f"R {op[1]:x} {op[2]:x} {op[3]:x}"
+    if kind == "g":
+        return f"g {op[1]:x}"
+    raise ValueError(f"unknown bus operation {kind!r}")
 
-    zeroed = True
-    name = "verilator"
 
-    def __init__(self, argv, timeout=DEFAULT_TIMEOUT):
-        self.timeout = timeout
-        self._err = tempfile.TemporaryFile()
-        self.proc = subprocess.Popen([str(a) for a in argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=self._err, bufsize=0)
+class LineTransport(BusTransport):
+    """The line protocol of ``rtl/sim/rap_host.cpp`` over a pair of file descriptors (``rfd`` to
+    read the answers from, ``wfd`` to write the commands to): a pipe, a socket, or a serial port
+    whose far end speaks the same protocol.  A batch is one write and one read of its answers;
+    every wait is bounded by ``timeout`` seconds without progress."""
+
+    name = "line"
+
+    def __init__(self, rfd, wfd, timeout=DEFAULT_TIMEOUT):
+        self.rfd, self.wfd, self.timeout = rfd, wfd, timeout
         self._buf = b""
         self._dead = None
-        self._last_cpu = None
 
     def execute(self, ops):
-        lines = []
-        for op in ops:
-            kind = op[0]
-            if kind == "w":
-                lines.append(f"w {op[1]:x} {op[2]:x}")
-            elif kind == "W":
-                lines.append(f"W {op[1]:x} {op[2]:x} {len(op[3]):x} " + " ".join(format(int(v), "x") for v in op[3]))
-            elif kind == "r":
-                lines.append(f"r {op[1]:x}")
-            elif kind == "R":
-                lines.append(f"R {op[1]:x} {op[2]:x} {op[3]:x}")
-            elif kind == "g":
-                lines.append(f"g {op[1]:x}")
-            else:
-                raise ValueError(f"PipeTransport: unknown bus operation {kind!r}")
-        want = sum(1 for op in ops if _answers(op))
-        got = self._exchange(("\n".join(lines) + "\n").encode(), want)
+        text = "\n".join(_encode_op(op) for op in ops) + "\n"
+        asked = [op for op in ops if _answers(op)]
         out = []
-        for op, line in zip((op for op in ops if _answers(op)), got):
+        for op, line in zip(asked, self._exchange(text.encode(), len(asked))):
             if line.startswith("e"):
                 self._fail(f"rejected a command: {line[1:].strip()}")
             if op[0] == "r":
@@ -252,46 +250,81 @@ class PipeTransport(BusTransport):
     def _exchange(self, data, want):
         if self._dead:
             raise EngineError(self._dead)
-        out_fd, in_fd = self.proc.stdout.fileno(), self.proc.stdin.fileno()
         lines = []
         last = time.monotonic()
         while data or len(lines) < want:
-            wfds = [in_fd] if data else []
-            r, w, _ = select.select([out_fd], wfds, [], 0.5)
+            r, w, _ = select.select([self.rfd], [self.wfd] if data else [], [], 0.5)
             if w:
                 try:
-                    n = os.write(in_fd, data[:1 << 16])
+                    n = os.write(self.wfd, data[:1 << 16])
                 except (BrokenPipeError, ConnectionResetError):
                     self._fail("closed its input")
                 data = data[n:]
                 last = time.monotonic()
             if r:
-                chunk = os.read(out_fd, 1 << 20)
+                chunk = os.read(self.rfd, 1 << 20)
                 if not chunk:
-                    self._fail("exited")
+                    self._fail("closed its output")
                 self._buf += chunk
                 *done, self._buf = self._buf.split(b"\n")
                 lines += [x.decode() for x in done]
                 last = time.monotonic()
             if not r and not w:
-                if self.proc.poll() is not None:
-                    self._fail("exited")
+                self._check_alive()
                 if time.monotonic() - last > self.timeout:
-                    cpu = self._cpu()
-                    if cpu is None or cpu == self._last_cpu:
+                    if not self._busy():
                         self._fail(f"gave no answer within {self.timeout:g} s")
-                    self._last_cpu, last = cpu, time.monotonic()      # still computing: a long run
+                    last = time.monotonic()          # still computing: a long run
         if len(lines) > want:
             self._fail(f"answered {len(lines)} lines, {want} expected")
         return lines
 
-    def _cpu(self):
-        """The child's CPU time in clock ticks (Linux /proc), None where unknown."""
+    def _check_alive(self):
+        """Raise (through :meth:`_fail`) when the far end is known to be gone."""
+
+    def _busy(self):
+        """Whether the far end made progress since the last look, without answering."""
+        return False
+
+    def _fail(self, what):
+        self._dead = f"{self.name} {what}"
+        raise EngineError(self._dead)
+
+    def stats(self):
+        line = self._exchange(b"s\n", 1)[0].split()
+        return {"total_cycles": int(line[1], 16), "run_cycles": int(line[2], 16),
+                "engine_cpu_seconds": int(line[3], 16) / 1e6}
+
+
+class PipeTransport(LineTransport):
+    """:class:`LineTransport` to a child process (the Verilator harness) through its stdin and
+    stdout.  A long run is not a hang: CPU time used by the child (Linux ``/proc``) counts as
+    progress.  A child that exits, crashes or goes silent raises :class:`EngineError` with the
+    tail of its stderr (the child is killed)."""
+
+    zeroed = True
+    name = "verilator"
+
+    def __init__(self, argv, timeout=DEFAULT_TIMEOUT):
+        self._err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen([str(a) for a in argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=self._err, bufsize=0)
+        super().__init__(self.proc.stdout.fileno(), self.proc.stdin.fileno(), timeout)
+        self._last_cpu = None
+
+    def _check_alive(self):
+        if self.proc.poll() is not None:
+            self._fail("exited")
+
+    def _busy(self):
         try:
             fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-            return int(fields[11]) + int(fields[12])
+            cpu = int(fields[11]) + int(fields[12])          # utime + stime, clock ticks
         except (OSError, IndexError, ValueError):
-            return None
+            return False
+        busy = cpu != self._last_cpu
+        self._last_cpu = cpu
+        return busy
 
     def _fail(self, what):
         if self.proc.poll() is None:
@@ -303,18 +336,13 @@ class PipeTransport(BusTransport):
         self._dead = f"{self.name} harness {what} (exit {status})" + (f"; stderr: {tail}" if tail else "")
         raise EngineError(self._dead)
 
-    def stats(self):
-        line = self._exchange(b"s\n", 1)[0].split()
-        return {"total_cycles": int(line[1], 16), "run_cycles": int(line[2], 16),
-                "engine_cpu_seconds": int(line[3], 16) / 1e6}
-
     def close(self):
         if self.proc.poll() is None:
             try:
                 self.proc.stdin.write(b"q\n")
                 self.proc.stdin.close()
                 self.proc.wait(timeout=self.timeout)
-            except (BrokenPipeError, OSError, subprocess.TimeoutExpired):
+            except (OSError, subprocess.TimeoutExpired):
                 self.proc.kill()
                 self.proc.wait()
         self.proc.stdout.close()
