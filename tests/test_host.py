@@ -256,14 +256,25 @@ def test_silent_harness_times_out():
     assert s._b.t.proc.poll() is not None
 
 
-def test_vcd_verilator(tmp_path):
+def vcd_session(tmp_path, engine):
     img = assemble_file(STATE)
     vcd = tmp_path / "w" / "host.vcd"
-    with Session(img, "verilator", vcd=vcd) as s:
+    with Session(img, engine, vcd=vcd) as s:
         s.call("init", inputs={"x": 2.0})
-        s.call("step", inputs={"x": 1.0})
+        y = s.call("step", inputs={"x": 1.0}, outputs=["y"]).outputs["y"]
+    assert y.tolist() == [float(expected_state()[0][0])]
     text = vcd.read_text()
     assert "$enddefinitions" in text and "bus_addr" in text and "done" in text
+    return vcd
+
+
+def test_vcd_verilator(tmp_path):
+    vcd_session(tmp_path, "verilator")
+
+
+@pytest.mark.slow
+def test_vcd_amaranth(tmp_path):
+    assert vcd_session(tmp_path, "amaranth").with_suffix(".gtkw").exists()
 
 
 def test_bad_arguments():
