@@ -1,7 +1,8 @@
-"""Every kernel, both robots: compiled, assembled (the static checker proves the timing), run on the
-ISS; the outputs must equal the bit-exact evaluation of the traced graph, and the float64 reference
-within the float32 bounds derived in docs/kernels.md.  About 30 s (le_terms and seraji dominate);
-the binary64 builds of a few kernels are checked too."""
+"""Every kernel, the four built-in robots (two spatial, two planar with m = 2 and 3): compiled,
+assembled (the static checker proves the timing), run on the ISS; the outputs must equal the
+bit-exact evaluation of the traced graph, and the float64 reference within the float32 bounds
+derived in docs/kernels.md.  About 40 s (le_terms and seraji dominate); the binary64 builds of a
+few kernels are checked too."""
 
 import zlib
 from functools import cache
