@@ -11,6 +11,7 @@
   dynamics while the other directions track position.
 """
 
+import json
 import shutil
 
 import numpy as np
@@ -118,3 +119,21 @@ def test_force_loop_settles_with_the_compliance_dynamics():
     ax = res.summary["axes"]
     assert ax["x"]["steady_state"] < 0.01 * 0.03 and res.e[-1, 0] < 1e-3 * 0.03
     assert max(ax[a]["rms"] for a in ("y", "rx", "ry", "rz")) < 1e-4
+
+
+def test_period_the_program_cannot_meet(capsys, tmp_path):
+    from microasm.cli import main
+    from microasm.kernels.programs import build
+    worst = build("prescribed", load_robot("puma560"), fmt="binary32", k=1).worst_case_cycles
+    clock = 50.0
+    period = 0.9 * worst / (clock * 1e6)          # 10 % short of the worst-case period
+    out = tmp_path / "never.csv"
+    assert main(["loop", "--engine", "iss", "--period", repr(period), "--clock-mhz", "50", "--quiet",
+                 "--csv", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"takes {worst} cycles per period" in err and err.count("\n") == 1
+    assert not out.exists()                       # stopped before the first period
+    assert main(["loop", "--engine", "iss", "--period", repr(1.2 * worst / (clock * 1e6)), "--clock-mhz", "50",
+                 "--quiet", "--duration", repr(5 * 1.2 * worst / (clock * 1e6)), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["cycles_worst"] == worst and 0.15 < s["slack"] < 0.2

@@ -17,6 +17,7 @@ from golden import robot_scalar as rs
 from .config import LoopConfig, LoopError, gains
 
 __all__ = ["Sense", "Output", "ReferenceController", "SessionController", "seraji_params", "SERAJI_DEFAULTS",
+           "SERAJI_ROBOT_GAINS",
            "cartesian_inertia",
            "task_coordinates", "make_controller"]
 
@@ -78,10 +79,18 @@ SERAJI_DEFAULTS = {"w_p": 1.0, "w_v": 0.1, "delta1": 4000.0, "delta2": 400.0, "a
                    "lambda1": 4000.0, "lambda2": 0.0}
 
 
+# per-robot choices of the designer (found by running the circle + payload scenario): the planar
+# three-link arm, whose task includes the tool's angle, needs the stronger feedforward adaptation.
+SERAJI_ROBOT_GAINS = {
+    "Planar 3R": {"w_v": 0.07, "nu1": 20000.0, "lambda1": 20000.0},
+}
+
+
 def seraji_params(cfg: LoopConfig, robot, q0, rows, dt: float) -> dict:
-    """Seraji's parameters for the run (``cfg.seraji_gains`` overrides any entry)."""
+    """Seraji's parameters for the run: :data:`SERAJI_DEFAULTS`, the robot's entry in
+    :data:`SERAJI_ROBOT_GAINS`, then ``cfg.seraji_gains``."""
     _, mu = cartesian_inertia(robot, q0, rows)
-    g = {**SERAJI_DEFAULTS, **cfg.seraji_gains}
+    g = {**SERAJI_DEFAULTS, **SERAJI_ROBOT_GAINS.get(robot.name, {}), **cfg.seraji_gains}
     p = {k: float(v) for k, v in g.items() if k not in ("w_p", "w_v")}
     p.update(dt=dt, w_p=g["w_p"] * mu, w_v=g["w_v"] * mu)
     return p
