@@ -341,11 +341,10 @@ def test_encoding():
 
 
 
-def test_transport_operations_amaranth():
+def test_transport_operations():
     """The BusTransport primitives on their own: CSR and data-window accesses by isa address."""
-    from microasm.host import AmaranthTransport
     fmt = isa.FORMATS["binary32"]
-    t = AmaranthTransport(fmt, 64, 64)
+    t = PipeTransport([host_executable(fmt)])
     try:
         assert t.read(isa.HOST_REGION["csr"][0] | CSR.ID) == isa.MAGIC | fmt.width
         base = isa.HOST_REGION["dmem"][0]
