@@ -21,6 +21,7 @@ payload), so model mismatch is a matter of passing two robots.
 """
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -28,9 +29,30 @@ import numpy as np
 
 from golden import robot as ref
 from golden import robot_scalar as rs
-from golden.robots import Robot
+from golden.robots import Link, Robot, exact_cos_sin
 
-__all__ = ["Payload", "Wall", "Sensors", "Plant", "with_payload"]
+__all__ = ["Payload", "Wall", "Sensors", "Plant", "with_payload", "fast_robot"]
+
+
+class _CachedLink(Link):
+    """A Link whose cos/sin(alpha) are computed once (the properties recompute them per access,
+    and the plain-Python dynamics read them in every inner loop); values are identical."""
+
+    @functools.cached_property
+    def cos_alpha(self) -> float:
+        return exact_cos_sin(self.alpha)[0]
+
+    @functools.cached_property
+    def sin_alpha(self) -> float:
+        return exact_cos_sin(self.alpha)[1]
+
+
+def fast_robot(robot: Robot) -> Robot:
+    """The same robot with :class:`_CachedLink` links (bit-identical results, faster)."""
+    links = tuple(lk if isinstance(lk, _CachedLink) else
+                  _CachedLink(**{f.name: getattr(lk, f.name) for f in dataclasses.fields(lk)})
+                  for lk in robot.links)
+    return dataclasses.replace(robot, links=links)
 
 
 @dataclass(frozen=True)
@@ -110,6 +132,7 @@ class Plant:
                  wall: Wall | None = None, sensors: Sensors | None = None):
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
+        robot = fast_robot(robot)
         self.robot = robot
         self.n = robot.n
         self.q = np.array(q0, dtype=np.float64).reshape(self.n)
@@ -122,7 +145,7 @@ class Plant:
         self.tau_limit = None if tau_limit is None else np.broadcast_to(
             np.asarray(tau_limit, dtype=np.float64), (self.n,)).copy()
         self.payload = payload
-        self.loaded = with_payload(robot, payload.mass, payload.point) if payload else robot
+        self.loaded = fast_robot(with_payload(robot, payload.mass, payload.point)) if payload else robot
         self.wall = wall
         self.sensors = sensors or Sensors()
         self._rng = np.random.default_rng(self.sensors.seed)

@@ -13,6 +13,7 @@ import numpy as np
 
 from golden import robot as ref
 from golden import robot_scalar as rs
+from golden.plant import fast_robot
 
 from .config import LoopConfig, LoopError, gains
 
@@ -126,7 +127,7 @@ class ReferenceController(_Common):
     """float64 controller mathematics (:mod:`golden.robot`), LE terms refreshed every k periods."""
 
     def __init__(self, cfg, robot, rows, q0, R0):
-        super().__init__(cfg, robot, rows, q0, R0)
+        super().__init__(cfg, fast_robot(robot), rows, q0, R0)
         self.le = None
         m = len(self.rows)
         if cfg.controller == "seraji":
