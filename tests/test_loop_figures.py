@@ -96,16 +96,18 @@ def test_binary32_iss_tracks_float64_and_verilator_is_bit_identical():
 
 @pytest.mark.parametrize("robot", ["puma560", "planar2", "planar3"])
 def test_seraji_circle_and_payload(robot):
-    # the payload is added after the sixth second: seconds 0-6 are the plain circle run
-    res = run(LoopConfig(robot=robot, controller="seraji", trajectory="circle", duration=11.0,
+    # the payload is added at 6 s: the first six seconds are the plain circle run
+    res = run(LoopConfig(robot=robot, controller="seraji", trajectory="circle", duration=11.05,
                          payload=(2.0, 6.0)), progress=False)
     pos = [r for r in res.rows if r < 3]
     e = np.linalg.norm(res.e[:, pos], axis=1)
     per = int(round(1.0 / res.cfg.period))
-    rms = [float(np.sqrt(np.mean(e[i:i + per] ** 2))) for i in range(0, len(e) - per + 1, per)]
-    assert rms[5] < 0.5 * rms[0], rms
-    before = rms[5]
-    assert min(rms[6:11]) <= 1.2 * before, rms       # back within 1.2x of the pre-step RMS within 5 s
+    n0 = int(np.searchsorted(res.t, 6.0))
+    rms = lambda a, b: float(np.sqrt(np.mean(e[a:b] ** 2)))
+    first, before = rms(0, per), rms(n0 - per, n0)
+    assert before < 0.5 * first, (first, before)      # the last second of the circle run
+    after = [rms(n0 + j * per, n0 + (j + 1) * per) for j in range(5)]
+    assert min(after) <= 1.2 * before, (before, after)   # back within 1.2x within 5 s of the payload
 
 
 def test_force_loop_settles_with_the_compliance_dynamics():
