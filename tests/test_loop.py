@@ -185,3 +185,27 @@ def test_cli_text_summary(capsys):
     out = capsys.readouterr().out
     assert "Planar 2R" in out and "peak torque" in out and "cycle budget" in out
     assert out.splitlines()[2].startswith("x") and out.splitlines()[3].startswith("y")
+
+
+def test_joint_velocity_loop(puma):
+    q0 = np.array(START_POSES["PUMA 560"])
+    Td = ref.fk(puma, q0)["T"]
+    plain = ReferenceController(LoopConfig(), puma, range(6), q0, np.eye(3))
+    vel = ReferenceController(LoopConfig(velocity_loop=30.0), puma, range(6), q0, np.eye(3))
+    rng = np.random.default_rng(5)
+    s0 = Sense(0.0, q0, rng.normal(0, 0.2, 6), Td, np.zeros(6), np.zeros(6), np.zeros(6))
+    a0, b0 = plain.period(0, s0), vel.period(0, s0)
+    assert np.array_equal(a0.tau, b0.tau)                    # q'_ref starts at the measured q'
+    s1 = Sense(2.2e-3, q0, rng.normal(0, 0.2, 6), Td, np.zeros(6), np.zeros(6), np.zeros(6))
+    a1, b1 = plain.period(1, s1), vel.period(1, s1)
+    qd_ref = s0.qd + 2.2e-3 * a0.qdd                         # the integral of the commanded q''
+    M = ref.le_terms(puma, q0)["M"]
+    assert np.allclose(b1.tau - a1.tau, 30.0 * np.diag(M) * (qd_ref - s1.qd), rtol=1e-9, atol=1e-12)
+
+
+def test_seraji_short_run_adapts():
+    res = run(LoopConfig(controller="seraji", trajectory="circle", duration=0.1), progress=False)
+    f = res.extra["f"]
+    assert f[0] < f[-1] and np.all(np.isfinite(res.tau))
+    assert set(res.extra) == {"f", "Kp", "Kv", "C", "B", "A"}
+    assert res.summary["tracking"]["rms"] < 0.01
