@@ -29,11 +29,17 @@ def register(sub):
     options.add_json(p, "print a JSON array instead of text")
     p.set_defaults(handler=cmd_robots)
 
-    p = sub.add_parser("compile", help="compile a robot kernel to .uasm",
+    p = sub.add_parser("compile", help="compile a robot kernel or a linked program to .uasm",
                        description=f"Trace KERNEL ({names}) for a robot, schedule it and write RAP assembly. "
+                                   "KERNEL+KERNEL+... links several kernels into one program (one entry point "
+                                   "per kernel, one data layout: outputs and inputs of the same name share a "
+                                   "symbol); --program writes a control program (prescribed, force, seraji). "
                                    "A compile that takes more than a few seconds reports its progress on "
                                    "standard error.")
-    p.add_argument("kernel", metavar="KERNEL", help=f"the kernel: {names}")
+    p.add_argument("kernel", metavar="KERNEL", nargs="?",
+                   help=f"the kernel ({names}), or KERNEL+KERNEL+... for a linked program")
+    p.add_argument("--program", metavar="CONTROLLER",
+                   help="a linked control program: prescribed, force or seraji (see docs/kernels.md)")
     options.add_robot(p)
     options.add_output(p, "OUT.uasm", "the assembly file to write")
     options.add_format(p)
@@ -175,6 +181,10 @@ def _compile(kernel, robot, fmt, optional=None, nregs=isa.NUM_FREGS, progress=No
 
 
 def cmd_compile(args):
+    if args.program is not None or (args.kernel and "+" in args.kernel):
+        return _compile_program(args)
+    if args.kernel is None:
+        raise UsageError("compile: give a KERNEL (or KERNEL+KERNEL..., or --program CONTROLLER)")
     spec = _kernel(args.kernel)
     robot = _robot(args.robot)
     if args.optional is not None:
@@ -193,6 +203,33 @@ def cmd_compile(args):
     print(f"{out}: {args.kernel} for {robot.name}, {ck.fmt}: {ck.cycles} cycles (lower bound {ck.lower_bound}); "
           f"{c['mul']} mul, {c['add']} add/sub, {c['div']} div, {c['sqrt']} sqrt, {c['sincos']} sin/cos, "
           f"{c['atan2']} atan2; inputs {', '.join(ck.inputs)}; outputs {', '.join(ck.outputs)}")
+    return 0
+
+
+def _compile_program(args):
+    """``compile A+B+...`` and ``compile --program CONTROLLER``: one linked .uasm."""
+    from .compile import CompileError
+    from .programs import ProgramError, build, link_kernels, summary
+    if args.program is not None and args.kernel is not None:
+        raise UsageError("compile: give KERNEL+KERNEL... or --program, not both")
+    if args.optional is not None or args.registers != isa.NUM_FREGS:
+        raise UsageError("compile: --with and --registers apply to a single kernel, not to a linked program")
+    robot = _robot(args.robot)
+    out = options.output_path(args.output)
+    try:
+        if args.program is not None:
+            linked, what = build(args.program, robot, args.format).linked, f"program {args.program}"
+        else:
+            linked, what = link_kernels(args.kernel.split("+"), robot, args.format), args.kernel
+    except (ProgramError, CompileError) as e:
+        raise UsageError(f"compile: {e}") from None
+    try:
+        out.write_text(linked.uasm)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror}") from None
+    count = len(linked.entries)
+    print(f"{args.output}: {what} for {robot.name}, {args.format}: {count} entr{'y' if count == 1 else 'ies'}")
+    print("\n".join(summary(linked)))
     return 0
 
 
