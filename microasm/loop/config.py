@@ -47,8 +47,8 @@ FRAMES = {
 
 # default start configurations (well inside the joint limits, away from singularities)
 START_POSES = {
-    # the Robotics Toolbox's nominal pose qn = (0, pi/4, pi, 0, pi/4, 0), with q3 written as -pi (its qlim)
-    "PUMA 560": (0.0, math.pi / 4, -math.pi, 0.0, math.pi / 4, 0.0),
+    # shoulder and elbow 15 degrees inside the Toolbox limits (q2 >= -45, q3 <= 45 degrees)
+    "PUMA 560": (0.0, -math.pi / 6, math.pi / 6, 0.0, math.pi / 4, 0.0),
     "Stanford arm": (0.0, 0.5, 0.5, 0.0, 0.6, 0.0),
 }
 
