@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "microasm.vectors",          # vectors
     "microasm.kernels.cli",      # robots, compile, eval, report
     "microasm.cmd_rtl",          # export-verilog
+    "microasm.cmd_synth",        # synth
 )
 
 
