@@ -256,8 +256,9 @@ def _run(cmd, cwd, log_name, nice):
         proc = subprocess.run(prefix + cmd, cwd=cwd, stdout=log, stderr=subprocess.STDOUT)
     elapsed = time.monotonic() - t0
     if proc.returncode != 0:
-        tail = (Path(cwd) / log_name).read_text(errors="replace").strip().splitlines()[-1:] or [""]
-        raise FlowError(f"{Path(cmd[0]).name} failed (status {proc.returncode}): {tail[0].strip()} "
+        lines = (Path(cwd) / log_name).read_text(errors="replace").strip().splitlines()
+        errors = [x for x in lines if x.startswith("ERROR")] or lines[-1:] or [""]
+        raise FlowError(f"{Path(cmd[0]).name} failed (status {proc.returncode}): {errors[0].strip()} "
                         f"(log: {Path(cwd) / log_name})")
     return elapsed
 
@@ -296,7 +297,7 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     cells = parse_stat((build / "stat.json").read_text())
     cells["FF"] = max(0, cells["FF"] - chain - 1)      # the wrapper's shift register and output FF
     t_pnr = _run([nextpnr, dev.nextpnr, "--package", package, "--speed", str(speed), "--freq", str(freq),
-                  "--seed", str(seed), "--json", "top.json", "--report", "report.json"],
+                  "--seed", str(seed), "--timing-allow-fail", "--json", "top.json", "--report", "report.json"],
                  build, "nextpnr.log", nice)
     rep = parse_report((build / "report.json").read_text())
     if rep["path"]:

@@ -1,12 +1,16 @@
 """FPAdd: IEEE-754 addition and subtraction (``AOp.ADD``, ``AOp.SUB``), fully pipelined.
 
-Latency ``isa.latency("fadd", fmt)`` (4): three register stages, one operation per cycle.
+Latency L = ``isa.latency("fadd", fmt)``, one operation per cycle.  The datapath, with its cut
+points (:class:`rtl.fpu.common.Pipeline`; the first L-2 of :attr:`FPAdd.CUTS` get a register, the
+outputs are always registered):
 
 1. unpack and classify both operands, effective sign of b, order by magnitude (big/small),
-   exponent difference, special results (NaN, infinities)  -> register
-2. align the small significand (right shift with sticky) and add or subtract   -> register
-3. leading-zero count, normalising left shift, round and pack
-   (:func:`rtl.fpu.common.round_pack`), result multiplexer          -> output registers
+   exponent difference, special results (NaN, infinities)              -- cut ``unpack``
+2. align the small significand (right shift with sticky)              -- cut ``align``
+3. add or subtract                                                     -- cut ``add``
+4. leading-zero count -- cut ``lz`` -- normalising left shift          -- cut ``norm``
+5. round and pack (:func:`rtl.fpu.common.round_pack`, cuts ``round``, ``pack``), result
+   multiplexer                                                          -> output registers
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal
@@ -16,10 +20,10 @@ from .. import isa
 from .common import (
     FLAG_NV,
     RDN,
+    Pipeline,
     check_format,
     exp_shape,
     normalise,
-    reg,
     reject,
     round_pack,
     shift_right_sticky,
@@ -35,13 +39,14 @@ class FPAdd(wiring.Component):
     any other value adds)."""
 
     UNIT = "fadd"
+    # cut points, in the order they get a register as the latency grows
+    CUTS = ("add", "norm", "unpack", "round", "pack", "lz", "align")
 
     def __init__(self, fmt):
         self.fmt = check_format("FPAdd", fmt, self)
         self.latency = isa.latency(self.UNIT, self.fmt.name)
-        if self.latency != 4:
-            raise reject(self, ValueError(
-                f"FPAdd is built with 3 register stages; isa.latency('fadd') is {self.latency}"))
+        if self.latency < 2:
+            raise reject(self, ValueError(f"FPAdd needs a latency of at least 2, not {self.latency}"))
         super().__init__(unit_ports(self.fmt, isa.FIELD["a_op"].width))
 
     def elaborate(self, platform):
@@ -85,40 +90,45 @@ class FPAdd(wiring.Component):
             m.d.comb += [special.eq(1), sp_bits.eq(Cat(Const(fmt.mask >> 1 & ~((1 << fmt.frac_bits) - 1),
                                                              fmt.width - 1), b_sign))]
 
-        v1 = reg(m, self.i_valid, "v1")
-        rm1, ftz1 = reg(m, self.i_rm, "rm1"), reg(m, self.i_ftz, "ftz1")
-        sp1, spb1, spf1 = reg(m, special, "sp1"), reg(m, sp_bits, "spb1"), reg(m, sp_flags, "spf1")
-        bsig1, ssig1, bexp1 = reg(m, big_sig, "bsig1"), reg(m, small_sig, "ssig1"), reg(m, big_exp, "bexp1")
-        bsgn1, ssgn1, d1 = reg(m, big_sign, "bsgn1"), reg(m, small_sign, "ssgn1"), reg(m, dsat, "d1")
+        pipe = Pipeline(m, "FPAdd", self.latency, self.CUTS)
+        live = dict(v=self.i_valid, rm=self.i_rm, ftz=self.i_ftz, sp=special, spb=sp_bits, spf=sp_flags,
+                    bexp=big_exp, bsgn=big_sign)
+        live = pipe.carry("unpack", {**live, "bsig": big_sig, "ssig": small_sig, "ssgn": small_sign, "d": dsat})
+        bsig, ssig, ssgn, d = (live.pop(k) for k in ("bsig", "ssig", "ssgn", "d"))
 
-        # ---- stage 2: align and add
-        small_al, st = shift_right_sticky(m, Cat(Const(0, 3), ssig1), d1, "align")
+        # ---- align and add
+        small_al, st = shift_right_sticky(m, Cat(Const(0, 3), ssig), d, "align")
         small_full = Signal(p + 3)
         m.d.comb += small_full.eq(small_al | st)
-        big_full = Cat(Const(0, 3), bsig1)
-        sub = bsgn1 != ssgn1
+        sub = live["bsgn"] != ssgn
+        live = pipe.carry("align", {**live, "small": small_full, "bsig": bsig, "sub": sub})
+        small_full, bsig, sub = (live.pop(k) for k in ("small", "bsig", "sub"))
+        big_full = Cat(Const(0, 3), bsig)
         total = Signal(w)
         m.d.comb += total.eq(Mux(sub, big_full - small_full, big_full + small_full))
-
-        v2, rm2, ftz2 = reg(m, v1, "v2"), reg(m, rm1, "rm2"), reg(m, ftz1, "ftz2")
-        sp2, spb2, spf2 = reg(m, sp1, "sp2"), reg(m, spb1, "spb2"), reg(m, spf1, "spf2")
-        sum2, bexp2, bsgn2 = reg(m, total, "sum2"), reg(m, bexp1, "bexp2"), reg(m, bsgn1, "bsgn2")
         zsign = Signal()
-        m.d.comb += zsign.eq(Mux(sub, rm1 == RDN, bsgn1))
-        zsgn2 = reg(m, zsign, "zsgn2")
+        m.d.comb += zsign.eq(Mux(sub, live["rm"] == RDN, live["bsgn"]))
+        live = pipe.carry("add", {**live, "total": total, "zsgn": zsign, "zero": total == 0})
 
-        # ---- stage 3: normalise, round, select; the outputs are registered
-        norm, lz = normalise(m, sum2, "norm")
+        # ---- normalise, round, select; the outputs are registered
+        st = pipe.stage
+        norm, lz = normalise(m, live["total"], "norm", pipe)
+        live = {k: pipe.delay(v, st, k) for k, v in live.items() if k != "total"}
         e3 = Signal(es)
-        m.d.comb += e3.eq(bexp2 + 1 - lz)
-        bits, flags = round_pack(m, fmt, bsgn2, e3, norm, Const(0, 1), rm2, ftz2, "rnd")
+        m.d.comb += e3.eq(live["bexp"] + 1 - lz)
+        live = pipe.carry("norm", {**live, "norm": norm, "e3": e3})
+        st = pipe.stage
+        bits, flags = round_pack(m, fmt, live["bsgn"], live["e3"], live["norm"], Const(0, 1), live["rm"],
+                                 live["ftz"], "rnd", pipe)
+        live = {k: pipe.delay(v, st, k) for k, v in live.items() if k in ("v", "sp", "spb", "spf", "zsgn", "zero")}
         res = Signal(fmt.width)
         flg = Signal(5)
-        with m.If(sp2):
-            m.d.comb += [res.eq(spb2), flg.eq(spf2)]
-        with m.Elif(sum2 == 0):
-            m.d.comb += [res.eq(Cat(Const(0, fmt.width - 1), zsgn2)), flg.eq(0)]
+        with m.If(live["sp"]):
+            m.d.comb += [res.eq(live["spb"]), flg.eq(live["spf"])]
+        with m.Elif(live["zero"]):
+            m.d.comb += [res.eq(Cat(Const(0, fmt.width - 1), live["zsgn"])), flg.eq(0)]
         with m.Else():
             m.d.comb += [res.eq(bits), flg.eq(flags)]
-        m.d.sync += [self.o_valid.eq(v2), self.o_result.eq(res), self.o_flags.eq(flg)]
+        v, res, flg = pipe.finish(v=live["v"], res=res, flg=flg)
+        m.d.sync += [self.o_valid.eq(v), self.o_result.eq(res), self.o_flags.eq(flg)]
         return m

@@ -21,7 +21,7 @@ from .. import isa
 
 __all__ = ["check_format", "reg", "Unpacked", "unpack", "lzc", "shift_right_sticky", "normalise",
            "round_increment", "round_pack", "exp_shape", "FLAG_NX", "FLAG_UF", "FLAG_OF", "FLAG_DZ",
-           "FLAG_NV", "RNE", "RTZ", "RDN", "RUP", "unit_ports", "op_width", "reject"]
+           "FLAG_NV", "RNE", "RTZ", "RDN", "RUP", "unit_ports", "op_width", "reject", "Pipeline"]
 
 FLAG_NX = int(isa.Flag.NX)
 FLAG_UF = int(isa.Flag.UF)
@@ -69,6 +69,74 @@ def reg(m, value, name, domain="sync"):
     r = Signal(value.shape(), name=name)
     m.d[domain] += r.eq(value)
     return r
+
+
+class Pipeline:
+    """Where a unit's pipeline registers go, from its latency in :mod:`rtl.isa`.
+
+    A unit lists its *cut points* (places in its datapath where a register may sit) in
+    ``priority`` order: the first ``latency - 2`` of them get a register (the output register is the
+    other one; a latency beyond the cuts adds plain delay registers before the output).  The unit
+    then calls :meth:`cut` at each cut point, in datapath order, with every value live there; an
+    enabled cut returns registered copies (named ``s<k>_<name>``, k = the register stage), a
+    disabled one returns the values unchanged.  ``stage`` counts the registers passed so far, and
+    :meth:`delay` brings a value computed earlier to the current stage.
+    """
+
+    def __init__(self, m, unit_name, latency, priority):
+        self.m = m
+        extra = latency - 2
+        if extra < 0:
+            raise ValueError(f"{unit_name}: latency {latency} is below the minimum 2 (an output register)")
+        self.enabled = frozenset(priority[:extra])
+        self.tail = max(0, extra - len(priority))   # delay registers before the output register
+        self.names = tuple(priority)
+        self.stage = 0
+        self._seen = set()
+
+    def cut(self, name, **values):
+        """Register ``values`` (keyword name -> Amaranth value) if cut ``name`` is enabled; return
+        them in the given order (one value alone, not in a tuple)."""
+        if name not in self.names:
+            raise KeyError(f"unknown cut {name!r}")
+        self._seen.add(name)
+        if name in self.enabled:
+            self.stage += 1
+            out = tuple(reg(self.m, v, f"s{self.stage}_{k}") for k, v in values.items())
+        else:
+            out = tuple(values.values())
+        return out[0] if len(out) == 1 else out
+
+    def carry(self, name, live):
+        """:meth:`cut` for a dict of live values: returns a dict with the same keys."""
+        if len(live) == 1:
+            return {k: self.cut(name, **live) for k in live}
+        return dict(zip(live, self.cut(name, **live)))
+
+    def fork(self):
+        """A copy at the same stage for a parallel branch of the datapath (it passes the same cuts;
+        the caller continues with either)."""
+        other = Pipeline.__new__(Pipeline)
+        other.__dict__.update(self.__dict__)     # the cut bookkeeping (``_seen``) is shared
+        return other
+
+    def delay(self, value, since, name):
+        """``value``, computed at stage ``since``, delayed to the current stage."""
+        for k in range(since + 1, self.stage + 1):
+            value = reg(self.m, value, f"s{k}_{name}")
+        return value
+
+    def finish(self, **values):
+        """The ``tail`` delay registers (when the latency exceeds the cuts) for the unit's outputs."""
+        out = tuple(values.values())
+        if not out:
+            assert not self.tail
+        for _ in range(self.tail):
+            self.stage += 1
+            out = tuple(reg(self.m, v, f"s{self.stage}_{k}") for k, v in zip(values, out))
+        missing = set(self.names) - self._seen
+        assert not missing, f"cuts never placed: {sorted(missing)}"
+        return out[0] if len(out) == 1 else (out or None)
 
 
 class Unpacked:
@@ -169,9 +237,12 @@ def shift_right_sticky(m, value, amount, name):
     return out, sticky
 
 
-def normalise(m, sig, name):
-    """Shift ``sig`` left so that its top bit is set; return (normalised sig, shift count)."""
+def normalise(m, sig, name, pipe=None):
+    """Shift ``sig`` left so that its top bit is set; return (normalised sig, shift count).  With a
+    :class:`Pipeline`, cut ``"lz"`` may sit between the count and the shift."""
     count = lzc(m, sig, f"{name}_lz")
+    if pipe is not None:
+        sig, count = pipe.cut("lz", sig=sig, count=count)
     out = Signal(len(sig), name=name)
     m.d.comb += out.eq((sig << count)[:len(sig)])
     return out, count
@@ -185,7 +256,7 @@ def round_increment(rm, sign, lsb, rnd, sticky):
                        ~sign & (rnd | sticky))))
 
 
-def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name):
+def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name, pipe=None):
     """Round the nonzero value ``(-1)**sign * sig/2**(W-1) * 2**exp`` (``sig`` normalised, W >= p+2,
     ``sticky`` = OR of all lower bits) to ``fmt`` under rounding direction ``rm``.
 
@@ -194,6 +265,9 @@ def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name):
     (``ftz``) a result that IEEE rounding delivers as a (nonzero) subnormal becomes a zero of the
     same sign with UF|NX; a tiny result that rounds to zero or up to the smallest normal is kept
     (as in :mod:`golden.softfloat`).
+
+    With a :class:`Pipeline` two cuts may sit inside: ``"round"`` after the subnormal (right) shift
+    and the exponent tests, ``"pack"`` after the rounding increment and the packing add.
     """
     p, eb = fmt.precision, fmt.exp_bits
     w = len(sig)
@@ -215,24 +289,32 @@ def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name):
     m.d.comb += amount.eq(Mux(dist <= 0, 0, Mux(dist > w + 1, w + 1, dist[:len(amount)])))
     sig_d, lost = shift_right_sticky(m, sig, amount, f"{name}_den")
 
-    kept = sig_d[w - p:]
-    rnd = sig_d[w - p - 1]
-    stk = sig_d[:w - p - 1].any() | lost | sticky
-    inc = Signal(name=f"{name}_inc")
-    m.d.comb += inc.eq(round_increment(rm, sign, kept[0], rnd, stk))
-    inexact = Signal(name=f"{name}_inexact")
-    m.d.comb += inexact.eq(rnd | stk)
-
     base = Signal(eb, name=f"{name}_base")       # biased exponent - 1 for normals, 0 for subnormals
     m.d.comb += base.eq(Mux(exp >= emin, (exp - emin)[:eb], 0))
-    enc = Signal(eb + p - 1, name=f"{name}_enc")  # exponent field and fraction, after rounding
-    m.d.comb += enc.eq(Cat(Const(0, p - 1), base) + kept + inc)
-
-    overflow = Signal(name=f"{name}_ovf")
-    m.d.comb += overflow.eq((exp > emax) | (enc[p - 1:] == (1 << eb) - 1))
+    big = Signal(name=f"{name}_big")
+    m.d.comb += big.eq(exp > emax)
     tiny = Signal(name=f"{name}_tiny")
     m.d.comb += tiny.eq((exp < emin - 1) | ((exp == emin - 1) & ~carry_n))
+    low = Signal(name=f"{name}_low")
+    m.d.comb += low.eq(sig_d[:w - p - 1].any() | lost | sticky)
+    if pipe is not None:
+        sig_d, low, base, big, tiny, sign, rm, ftz = pipe.cut(
+            "round", sig_d=sig_d, low=low, base=base, big=big, tiny=tiny, sign=sign, rm=rm, ftz=ftz)
 
+    kept = sig_d[w - p:]
+    rnd = sig_d[w - p - 1]
+    inc = Signal(name=f"{name}_inc")
+    m.d.comb += inc.eq(round_increment(rm, sign, kept[0], rnd, low))
+    inexact = Signal(name=f"{name}_inexact")
+    m.d.comb += inexact.eq(rnd | low)
+    enc = Signal(eb + p - 1, name=f"{name}_enc")  # exponent field and fraction, after rounding
+    m.d.comb += enc.eq(Cat(Const(0, p - 1), base) + kept + inc)
+    if pipe is not None:
+        enc, inexact, big, tiny, sign, rm, ftz = pipe.cut(
+            "pack", enc=enc, inexact=inexact, big=big, tiny=tiny, sign=sign, rm=rm, ftz=ftz)
+
+    overflow = Signal(name=f"{name}_ovf")
+    m.d.comb += overflow.eq(big | (enc[p - 1:] == (1 << eb) - 1))
     to_inf = (rm == RNE) | ((rm == RUP) & ~sign) | ((rm == RDN) & sign)
     inf_bits = ((1 << eb) - 1) << (p - 1)
     max_bits = inf_bits - 1

@@ -1,7 +1,9 @@
 """FPConvert: conversions (``AOp.FTOI``, ``AOp.ITOF``, and in the binary64 build ``AOp.FTOD``,
 ``AOp.DTOF``), fully pipelined.
 
-Latency ``isa.latency("fcvt", fmt)`` (3): two register stages, one operation per cycle.
+Latency L = ``isa.latency("fcvt", fmt)``, one operation per cycle; the first L-2 cut points of
+:attr:`FPConvert.CUTS` get a register (:class:`rtl.fpu.common.Pipeline`), the outputs are always
+registered.
 
 * FTOI: float (the build format) -> int32 under ``i_rm``; the result sits in the low 32 bits
   (upper bits zero).  NaN, infinities and out-of-range values give 0x80000000 with NV (the x86
@@ -11,14 +13,16 @@ Latency ``isa.latency("fcvt", fmt)`` (3): two register stages, one operation per
   upper bits zero) under ``i_rm``, with overflow/underflow.  Only in the binary64 build: in the
   binary32 build these opcodes return the canonical NaN with NV.
 
-Stages:
+Datapath:
 
 1. unpack the source (float of the build format, binary32 for FTOD, or int32 magnitude), place
    its significand at the top of a common field with the exponent of that top bit, special
-   results; normalise (leading-zero count, left shift); FTOI: align to the binary point (right
-   shift with sticky)                                                -> register
-2. round and pack to the target format (:func:`rtl.fpu.common.round_pack`); FTOI: increment,
-   negate and range check; result multiplexer                        -> output registers
+   results                                                            -- cut ``unpack``
+2. normalise (leading-zero count -- cut ``lz`` -- left shift); FTOI: align to the binary point
+   (right shift with sticky)                                          -- cut ``norm``
+3. round and pack to the target format (:func:`rtl.fpu.common.round_pack`, cuts ``round``,
+   ``pack``); FTOI: increment (beside ``round``), negate and range check; result multiplexer
+                                                                      -> output registers
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal
@@ -28,10 +32,10 @@ from .. import isa
 from .common import (
     FLAG_NV,
     FLAG_NX,
+    Pipeline,
     check_format,
     exp_shape,
     normalise,
-    reg,
     reject,
     round_increment,
     round_pack,
@@ -49,13 +53,14 @@ class FPConvert(wiring.Component):
     """Converter for one build format.  ``i_op`` is an :class:`rtl.isa.AOp` value."""
 
     UNIT = "fcvt"
+    # cut points, in the order they get a register as the latency grows
+    CUTS = ("norm", "round", "unpack", "pack", "lz")
 
     def __init__(self, fmt):
         self.fmt = check_format("FPConvert", fmt, self)
         self.latency = isa.latency(self.UNIT, self.fmt.name)
-        if self.latency != 3:
-            raise reject(self, ValueError(
-                f"FPConvert is built with 2 register stages; isa.latency('fcvt') is {self.latency}"))
+        if self.latency < 2:
+            raise reject(self, ValueError(f"FPConvert needs a latency of at least 2, not {self.latency}"))
         super().__init__(unit_ports(self.fmt, isa.FIELD["a_op"].width))
 
     def elaborate(self, platform):
@@ -116,8 +121,18 @@ class FPConvert(wiring.Component):
             m.d.comb += [sig1.eq(Cat(Const(0, sw - p), a.sig) if sw > p else a.sig), exp1.eq(a.exp),
                          sign1.eq(a.sign), nan1.eq(a.nan | a.inf)]
 
-        # ---- still stage 1: normalise; FTOI alignment (fixed point, sw fraction bits)
-        nsig, lz = normalise(m, sig1, "norm")
+        pipe = Pipeline(m, "FPConvert", self.latency, self.CUTS)
+        live = pipe.carry("unpack", {"v": self.i_valid, "rm": self.i_rm, "ftz": self.i_ftz, "op": op,
+                                     "sp": special, "spb": sp_bits, "spf": sp_flags, "sig": sig1, "exp": exp1,
+                                     "sg": sign1, "nan": nan1})
+
+        # ---- normalise; FTOI alignment (fixed point, sw fraction bits)
+        sig1, exp1 = live.pop("sig"), live.pop("exp")
+        st = pipe.stage
+        nsig, lz = normalise(m, sig1, "norm", pipe)
+        live = {k: pipe.delay(v, st, k) for k, v in live.items()}
+        exp1 = pipe.delay(exp1, st, "exp")
+        sig1 = pipe.delay(sig1, st, "sig")
         nexp = Signal(es)
         m.d.comb += nexp.eq(exp1 - lz)
         big = Signal()
@@ -127,38 +142,39 @@ class FPConvert(wiring.Component):
         m.d.comb += dist.eq(31 - exp1)
         m.d.comb += amount.eq(Mux(dist < 0, 0, Mux(dist > sw + 32, sw + 32, dist[:len(amount)])))
         fixed, lost = shift_right_sticky(m, Cat(Const(0, 32), sig1), amount, "fix")
+        live = pipe.carry("norm", {**live, "ns": nsig, "ne": nexp, "fx": fixed, "lost": lost,
+                                   "inv": live.pop("nan") | big})
 
-        v2, rm2, ftz2 = reg(m, self.i_valid, "v1"), reg(m, self.i_rm, "rm1"), reg(m, self.i_ftz, "ftz1")
-        op2 = reg(m, op, "op1")
-        sp2, spb2, spf2 = reg(m, special, "sp1"), reg(m, sp_bits, "spb1"), reg(m, sp_flags, "spf1")
-        ns2, ne2, sg2 = reg(m, nsig, "ns1"), reg(m, nexp, "ne1"), reg(m, sign1, "sg1")
-        fx2, lost2 = reg(m, fixed, "fx1"), reg(m, lost, "lost1")
-        inv2 = reg(m, nan1 | big, "inv1")
-
-        # ---- stage 2: round / finish; the outputs are registered
-        res = Signal(fmt.width)
-        flg = Signal(5)
-        m.d.sync += [self.o_valid.eq(v2), self.o_result.eq(res), self.o_flags.eq(flg)]
+        # ---- round / finish; the outputs are registered
+        fx2, sg2, rm2 = live.pop("fx"), live["sg"], live["rm"]
         ipart = fx2[sw:sw + 32]
         rnd = fx2[sw - 1]
-        stk = fx2[:sw - 1].any() | lost2
+        stk = fx2[:sw - 1].any() | live.pop("lost")
         inc = round_increment(rm2, sg2, ipart[0], rnd, stk)
         mag = Signal(33)
         m.d.comb += mag.eq(ipart + inc)
+
+        pad = max(0, p + 2 - sw)
+        ns2, ne2 = live["ns"], live["ne"]
+        tsig = Cat(Const(0, pad), ns2) if pad else ns2
+        st = pipe.stage
+        ftz2 = live["ftz"]
+        if wide:
+            b64, f64 = round_pack(m, isa.BINARY64, sg2, ne2, tsig, Const(0, 1), rm2, ftz2, "r64", pipe.fork())
+            b32, f32 = round_pack(m, isa.BINARY32, sg2, ne2, ns2, Const(0, 1), rm2, ftz2, "r32", pipe)
+        else:
+            b32, f32 = round_pack(m, isa.BINARY32, sg2, ne2, tsig, Const(0, 1), rm2, ftz2, "r32", pipe)
+        live = {k: pipe.delay(live[k], st, k) for k in ("v", "op", "sp", "spb", "spf", "sg", "inv")}
+        mag, inexact = pipe.delay(mag, st, "mag"), pipe.delay(rnd | stk, st, "inexact")
+        sg2, op2 = live["sg"], live["op"]
         i_over = Mux(sg2, mag > (1 << 31), mag > (1 << 31) - 1)
         i_res = Signal(32)
         m.d.comb += i_res.eq(Mux(sg2, -mag, mag))
 
-        pad = max(0, p + 2 - sw)
-        tsig = Cat(Const(0, pad), ns2) if pad else ns2
-        if wide:
-            b64, f64 = round_pack(m, isa.BINARY64, sg2, ne2, tsig, Const(0, 1), rm2, ftz2, "r64")
-            b32, f32 = round_pack(m, isa.BINARY32, sg2, ne2, ns2, Const(0, 1), rm2, ftz2, "r32")
-        else:
-            b32, f32 = round_pack(m, isa.BINARY32, sg2, ne2, tsig, Const(0, 1), rm2, ftz2, "r32")
-
-        with m.If(sp2):
-            m.d.comb += [res.eq(spb2), flg.eq(spf2)]
+        res = Signal(fmt.width)
+        flg = Signal(5)
+        with m.If(live["sp"]):
+            m.d.comb += [res.eq(live["spb"]), flg.eq(live["spf"])]
         with m.Elif(op2 == isa.AOp.ITOF):
             if wide:
                 m.d.comb += [res.eq(b64), flg.eq(f64)]
@@ -170,8 +186,10 @@ class FPConvert(wiring.Component):
         with m.Elif(op2 == isa.AOp.DTOF):
             m.d.comb += [res.eq(b32), flg.eq(f32)]
         with m.Else():
-            with m.If(inv2 | i_over):
+            with m.If(live["inv"] | i_over):
                 m.d.comb += [res.eq(_INDEFINITE), flg.eq(FLAG_NV)]
             with m.Else():
-                m.d.comb += [res.eq(i_res), flg.eq(Mux(rnd | stk, FLAG_NX, 0))]
+                m.d.comb += [res.eq(i_res), flg.eq(Mux(inexact, FLAG_NX, 0))]
+        v, res, flg = pipe.finish(v=live["v"], res=res, flg=flg)
+        m.d.sync += [self.o_valid.eq(v), self.o_result.eq(res), self.o_flags.eq(flg)]
         return m

@@ -25,8 +25,10 @@ Datapath (cycle = count since issue):
 
   after ``N`` digits (13 binary32, 28 binary64) the quotient/root Q has 2N >= p+2 bits and the
   final residual is exact: sticky = (R != 0);
-* cycle C+1: normalise Q (one position), round and pack (:func:`rtl.fpu.common.round_pack`),
-  register the result;
+* cycles C+1 .. C+1+K: normalise Q (one position), round and pack
+  (:func:`rtl.fpu.common.round_pack`) over K+1 cycles, register the result.  K = ``round_cuts_for``
+  is the number of the round/pack cut points (:data:`ROUND_CUTS`) that fit once the recurrence has
+  its C cycles: L - 3 - C, at most 2;
 * cycle L-1: ``o_valid`` with the held result.
 """
 
@@ -34,12 +36,24 @@ from amaranth.hdl import Cat, Const, Module, Mux, Signal
 from amaranth.lib import wiring
 
 from .. import isa
-from .common import FLAG_DZ, FLAG_NV, check_format, exp_shape, normalise, reject, round_pack, unit_ports, unpack
+from .common import (
+    FLAG_DZ,
+    FLAG_NV,
+    Pipeline,
+    check_format,
+    exp_shape,
+    normalise,
+    reject,
+    round_pack,
+    unit_ports,
+    unpack,
+)
 
-__all__ = ["FPDivSqrt", "DIGITS", "steps_for"]
+__all__ = ["FPDivSqrt", "DIGITS", "ROUND_CUTS", "steps_for", "round_cuts_for"]
 
 DIGITS = {"binary32": 13, "binary64": 28}   # radix-4 digits at least: 2*DIGITS >= precision + 2
 MAX_STEPS = 4                               # radix-4 digits per cycle at most (radix 256)
+ROUND_CUTS = ("round", "pack")              # registers inside the rounding, in the order they are added
 
 
 def steps_for(fmt_name, latency):
@@ -53,6 +67,12 @@ def steps_for(fmt_name, latency):
                          f"radix-4 digits per cycle (at most {MAX_STEPS})")
     return steps
 
+
+def round_cuts_for(fmt_name, latency):
+    """Registers inside the final round/pack (0 .. len(ROUND_CUTS)): the cycles the latency leaves
+    after the recurrence of ``steps_for`` digits per cycle."""
+    cycles = -(-DIGITS[fmt_name] // steps_for(fmt_name, latency))
+    return min(len(ROUND_CUTS), latency - 3 - cycles)
 
 
 class FPDivSqrt(wiring.Component):
@@ -74,6 +94,7 @@ class FPDivSqrt(wiring.Component):
             raise reject(self, exc) from None
         self.cycles = -(-self.digits // self.steps)
         self.digits = self.cycles * self.steps      # every cycle retires ``steps`` digits
+        self.round_cuts = round_cuts_for(self.fmt.name, self.latency)
         if self.interval < self.latency:
             raise reject(self, ValueError(
                 "FPDivSqrt is not pipelined: its issue interval must be >= its latency"))
@@ -196,13 +217,16 @@ class FPDivSqrt(wiring.Component):
         with m.If(~self.i_valid & active & (cnt <= self.cycles)):
             m.d.sync += [R.eq(r_cur), Q.eq(q_cur), X.eq(x_cur)]
 
-        # ---- cycle C+1: normalise, round, register the result
+        # ---- cycles C+1 .. C+1+K: normalise, round (free-running registers: the recurrence
+        # registers hold still once it is done), register the result
         top = Q[qw - 1]
         sig = Signal(qw)
         exp = Signal(es)
         m.d.comb += [sig.eq(Mux(top, Q, Q << 1)), exp.eq(Mux(top, r_exp, r_exp - 1))]
-        bits, flags = round_pack(m, fmt, r_sign, exp, sig, R != 0, r_rm, r_ftz, "rnd")
-        with m.If(~self.i_valid & active & (cnt == self.cycles + 1)):
+        pipe = Pipeline(m, "FPDivSqrt", self.round_cuts + 2, ROUND_CUTS)
+        bits, flags = round_pack(m, fmt, r_sign, exp, sig, R != 0, r_rm, r_ftz, "rnd", pipe)
+        pipe.finish()
+        with m.If(~self.i_valid & active & (cnt == self.cycles + 1 + self.round_cuts)):
             m.d.sync += [res_bits.eq(Mux(r_special, r_spb, bits)), res_flags.eq(Mux(r_special, r_spf, flags))]
 
         m.d.comb += [

@@ -1,19 +1,21 @@
 """FPMul: IEEE-754 multiplication (``MOp.MUL``), fully pipelined.
 
-Latency ``isa.latency("fmul", fmt)`` (4): three register stages, one operation per cycle.
+Latency L = ``isa.latency("fmul", fmt)``, one operation per cycle.  The datapath, with its cut
+points (:class:`rtl.fpu.common.Pipeline`; the first L-2 of :attr:`FPMul.CUTS` get a register, the
+outputs are always registered):
 
-1. unpack and classify, product sign and exponent, special results     -> register
-2. significand product ``a_sig * b_sig`` (a plain ``*`` so that yosys maps it to DSP blocks;
-   registered on both sides)                                            -> register
-3. leading-zero count (subnormal operands), normalising left shift, round and pack,
-   result multiplexer                                                   -> output registers
+1. unpack and classify, product sign and exponent, special results     -- cut ``unpack``
+2. significand product ``a_sig * b_sig`` (a plain ``*`` so that yosys maps it to DSP blocks)
+                                                                        -- cut ``mul``
+3. leading-zero count (subnormal operands) -- cut ``lz`` -- normalising left shift -- cut ``norm``
+4. round and pack (cuts ``round``, ``pack``), result multiplexer        -> output registers
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal
 from amaranth.lib import wiring
 
 from .. import isa
-from .common import FLAG_NV, check_format, exp_shape, normalise, reg, reject, round_pack, unit_ports, unpack
+from .common import FLAG_NV, Pipeline, check_format, exp_shape, normalise, reject, round_pack, unit_ports, unpack
 
 __all__ = ["FPMul"]
 
@@ -23,13 +25,14 @@ class FPMul(wiring.Component):
     valid operation multiplies)."""
 
     UNIT = "fmul"
+    # cut points, in the order they get a register as the latency grows
+    CUTS = ("unpack", "mul", "norm", "round", "pack", "lz")
 
     def __init__(self, fmt):
         self.fmt = check_format("FPMul", fmt, self)
         self.latency = isa.latency(self.UNIT, self.fmt.name)
-        if self.latency != 4:
-            raise reject(self, ValueError(
-                f"FPMul is built with 3 register stages; isa.latency('fmul') is {self.latency}"))
+        if self.latency < 2:
+            raise reject(self, ValueError(f"FPMul needs a latency of at least 2, not {self.latency}"))
         super().__init__(unit_ports(self.fmt, isa.FIELD["m_op"].width))
 
     def elaborate(self, platform):
@@ -57,23 +60,28 @@ class FPMul(wiring.Component):
         e = Signal(es)
         m.d.comb += e.eq(a.exp + b.exp + 1)
 
-        v1, rm1, ftz1 = reg(m, self.i_valid, "v1"), reg(m, self.i_rm, "rm1"), reg(m, self.i_ftz, "ftz1")
-        sp1, spb1, spf1 = reg(m, special, "sp1"), reg(m, sp_bits, "spb1"), reg(m, sp_flags, "spf1")
-        as1, bs1, e1, sgn1 = reg(m, a.sig, "as1"), reg(m, b.sig, "bs1"), reg(m, e, "e1"), reg(m, sign, "sgn1")
+        pipe = Pipeline(m, "FPMul", self.latency, self.CUTS)
+        live = pipe.carry("unpack", {"v": self.i_valid, "rm": self.i_rm, "ftz": self.i_ftz, "sp": special,
+                                     "spb": sp_bits, "spf": sp_flags, "e": e, "sgn": sign,
+                                     "as": a.sig, "bs": b.sig})
 
-        # ---- stage 2: product
+        # ---- significand product
         prod = Signal(2 * p)
-        m.d.comb += prod.eq(as1 * bs1)
-        v2, rm2, ftz2 = reg(m, v1, "v2"), reg(m, rm1, "rm2"), reg(m, ftz1, "ftz2")
-        sp2, spb2, spf2 = reg(m, sp1, "sp2"), reg(m, spb1, "spb2"), reg(m, spf1, "spf2")
-        pr2, e2, sgn2 = reg(m, prod, "pr2"), reg(m, e1, "e2"), reg(m, sgn1, "sgn2")
+        m.d.comb += prod.eq(live.pop("as") * live.pop("bs"))
+        live = pipe.carry("mul", {**live, "prod": prod})
 
-        # ---- stage 3: normalise (the product's top bit has weight 2**(e+1) before the shift),
-        # round, select; the outputs are registered
-        norm, lz = normalise(m, pr2, "norm")
+        # ---- normalise (the product's top bit has weight 2**(e+1) before the shift), round,
+        # select; the outputs are registered
+        st = pipe.stage
+        norm, lz = normalise(m, live.pop("prod"), "norm", pipe)
+        live = {k: pipe.delay(v, st, k) for k, v in live.items()}
         e3 = Signal(es)
-        m.d.comb += e3.eq(e2 - lz)
-        bits, flags = round_pack(m, fmt, sgn2, e3, norm, Const(0, 1), rm2, ftz2, "rnd")
-        m.d.sync += [self.o_valid.eq(v2), self.o_result.eq(Mux(sp2, spb2, bits)),
-                     self.o_flags.eq(Mux(sp2, spf2, flags))]
+        m.d.comb += e3.eq(live["e"] - lz)
+        live = pipe.carry("norm", {**live, "norm": norm, "e3": e3})
+        st = pipe.stage
+        bits, flags = round_pack(m, fmt, live["sgn"], live["e3"], live["norm"], Const(0, 1), live["rm"],
+                                 live["ftz"], "rnd", pipe)
+        v, sp, spb, spf = (pipe.delay(live[k], st, k) for k in ("v", "sp", "spb", "spf"))
+        v, res, flg = pipe.finish(v=v, res=Mux(sp, spb, bits), flg=Mux(sp, spf, flags))
+        m.d.sync += [self.o_valid.eq(v), self.o_result.eq(res), self.o_flags.eq(flg)]
         return m
