@@ -11,7 +11,8 @@ D     sum of the partial products = |x| 2/pi mod 4; align atan2 operands
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
 F     normalise t; choose the datapath mode and x0, y0, z0
 C1..  N/2 CORDIC stages, two iterations each (constant shifts, per-mode angle table)
-P1    select magnitudes per quadrant/op, leading-zero count
+P1    select magnitudes per quadrant/op, leading-zero count (split in two -- magnitudes, then the
+      bit length -- when the latency leaves a cycle for it)
 P2    normalise, sticky, tininess, subnormal shift
 P3    round to nearest even, pack, flush (fast mode), special-case override
 ====  =========================================================================================
@@ -24,7 +25,7 @@ for SIN it is also cos(i_a), for ATAN2 undefined); ``o_flags`` as ``rtl.isa.Flag
 mode is ignored (results are faithfully rounded).
 """
 
-from amaranth.hdl import Cat, Const, Module, Mux, Signal, signed
+from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, signed
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
@@ -59,6 +60,16 @@ class Cordic(wiring.Component):
         self.P = g.params(fmt)
         self.latency = isa.latency("cordic", fmt.name)
         self.core_regs = 6 + self.P.N // IPC + 2
+        # folding: each physical CORDIC stage runs ``interval`` iteration groups of one operation
+        self.interval = isa.issue_interval("cordic", fmt.name)
+        groups = self.P.N // IPC
+        if groups % self.interval:
+            self._MustUse__silence = True
+            raise ValueError(f"cordic issue interval {self.interval} must divide the {groups} iteration "
+                             f"groups of {fmt.name}")
+        self.stages = groups // self.interval
+        # a latency beyond the minimum first splits P1 (magnitudes | bit length), its critical path
+        self.split_p1 = self.latency - 1 > self.core_regs
         if self.P.N % IPC or self.latency - 1 < self.core_regs:
             self._MustUse__silence = True      # never elaborated: no "unused elaboratable" warning
         if self.P.N % IPC:
@@ -80,6 +91,63 @@ class Cordic(wiring.Component):
         })
 
     # ----------------------------------------------------------------------------------------
+    def _group(self, m, x, y, z, md, groups, sel):
+        """IPC CORDIC iterations on (x, y, z) in mode ``md``: those of iteration group
+        ``groups[sel]`` (``sel`` picks one of the groups a folded stage runs, a shift by a
+        multiplexed constant)."""
+        P, W = self.P, self.P.W
+        vec, circ = md[0], ~md[1]
+
+        def pick(values):
+            return values[0] if len(values) == 1 else Array(values)[sel]
+
+        for i in range(IPC):
+            ks = [g0 * IPC + i for g0 in groups]
+            neg = Mux(vec, ~y[W - 1], z[W - 1])
+            xs = pick([x >> k for k in ks])
+            ys = Mux(circ, pick([y >> k for k in ks]), 0)
+            ang = Mux(md[1], pick([Const(P.ATAN_L[k], signed(W)) for k in ks]),
+                      Mux(md[0], pick([Const(P.ATAN_R[k], signed(W)) for k in ks]),
+                          pick([Const(P.ATAN_Q[k], signed(W)) for k in ks])))
+            nx = Mux(neg, x + ys, x - ys)[:W].as_signed()
+            ny = Mux(neg, y - xs, y + xs)[:W].as_signed()
+            nz = Mux(neg, z + ang, z - ang)[:W].as_signed()
+            x, y, z = nx, ny, nz
+        return x, y, z
+
+    def _iterations(self, m, s, meta, stage):
+        """The N CORDIC iterations, IPC per cycle, on ``self.stages`` physical stages that each run
+        ``self.interval`` consecutive iteration groups of one operation (``interval`` = 1: fully
+        pipelined).  An operation spends ``interval`` cycles in each stage, so the latency does not
+        depend on the folding; a new operation may enter every ``interval`` cycles."""
+        R = self.interval
+        if R == 1:
+            for g0 in range(self.P.N // IPC):
+                x, y, z = self._group(m, s["x"], s["y"], s["z"], s["mode"], [g0], 0)
+                s = stage(dict({k: s[k] for k in meta}, x=x, y=y, z=z))
+            return s
+        prev, prev_done = s, s["valid"]
+        for j in range(self.stages):
+            regs = {k: Signal(prev[k].shape(), name=f"f{j}_{k}") for k in (*meta, "x", "y", "z")}
+            cnt = Signal(range(R + 1), name=f"f{j}_cnt")
+            busy = Signal(name=f"f{j}_busy")
+            take = prev_done
+            sel = Mux(take, 0, cnt)
+            src = {k: Mux(take, prev[k], regs[k]) for k in ("x", "y", "z", "mode")}
+            x, y, z = self._group(m, src["x"], src["y"], src["z"], src["mode"],
+                                  list(range(j * R, (j + 1) * R)), sel)
+            with m.If(take):
+                m.d.sync += [regs[k].eq(prev[k]) for k in meta]
+                m.d.sync += [busy.eq(1), cnt.eq(1)]
+            with m.Elif(busy & (cnt != R)):
+                m.d.sync += cnt.eq(cnt + 1)
+            with m.Else():
+                m.d.sync += busy.eq(0)
+            with m.If(take | (busy & (cnt != R))):
+                m.d.sync += [regs["x"].eq(x), regs["y"].eq(y), regs["z"].eq(z)]
+            prev, prev_done = regs, busy & (cnt == R)
+        return dict(prev, valid=prev_done)
+
     def elaborate(self, platform):
         m = Module()
         fmt, P = self.fmt, self.P
@@ -264,23 +332,9 @@ class Cordic(wiring.Component):
         s = stage(dict(meta, x=x0, y=y0, z=z0))
 
         # ---------------- CORDIC stages ----------------
-        for k0 in range(0, P.N, IPC):
-            x, y, z = s["x"], s["y"], s["z"]
-            md = s["mode"]
-            vec = md[0]
-            circ = ~md[1]
-            for k in range(k0, k0 + IPC):
-                neg = Mux(vec, ~y[W - 1], z[W - 1])
-                xs = x >> k
-                ys = Mux(circ, y >> k, 0)
-                ang = Mux(md[1], P.ATAN_L[k], Mux(md[0], P.ATAN_R[k], P.ATAN_Q[k]))
-                ang = Const(0, signed(W)) + ang
-                nx = Mux(neg, x + ys, x - ys)[:W].as_signed()
-                ny = Mux(neg, y - xs, y + xs)[:W].as_signed()
-                nz = Mux(neg, z + ang, z - ang)[:W].as_signed()
-                x, y, z = nx, ny, nz
-            meta = {k: s[k] for k in meta}
-            s = stage(dict(meta, x=x, y=y, z=z))
+        s = self._iterations(m, s, list(meta), stage)
+        if self.interval > 1:        # folded: N/IPC cycles through the stages' own registers
+            nreg[0] += self.P.N // IPC
 
         # ---------------- P1: magnitudes, exponents, signs ----------------
         def absw(v):
@@ -319,8 +373,13 @@ class Cordic(wiring.Component):
         r1_e = Mux(s["is_at"], at_e, Mux(s["is_cos"], cos_e, sin_e))
         r1_s = Mux(s["is_at"], s["sa"], Mux(s["is_cos"], cos_sign, sin_sign))
         keep = {k: s[k] for k in keep}
+        sel = (("r1", r1_mag, r1_e, r1_s), ("r2", cos_mag, cos_e, cos_sign))
+        if self.split_p1:
+            s = stage(dict(keep, **{f"{t}_{k}": v for t, *vals in sel for k, v in zip(("m", "e", "s"), vals)}))
+            keep = {k: s[k] for k in keep}
+            sel = tuple((t, s[f"{t}_m"], s[f"{t}_e"], s[f"{t}_s"]) for t in ("r1", "r2"))
         post = {}
-        for tag, mag, esc, sg in (("r1", r1_mag, r1_e, r1_s), ("r2", cos_mag, cos_e, cos_sign)):
+        for tag, mag, esc, sg in sel:
             bl = _bitlen(m, mag)
             lz = Signal(range(W + 1), name=f"{tag}_lz")
             m.d.comb += lz.eq(W - bl)
@@ -379,8 +438,8 @@ class Cordic(wiring.Component):
         o2 = Mux(s["special"], s["sp_r2"], res["r2"][0])
         of = Mux(s["special"], s["sp_f1"], Mux(s["is_sc2"], res["r1"][1] | res["r2"][1], res["r1"][1]))
         s = dict(valid=s["valid"], r1=o1, r2=o2, fl=of)
-        assert nreg[0] == self.core_regs, (nreg[0], self.core_regs)
-        for _ in range(self.latency - 1 - self.core_regs):
+        assert nreg[0] == self.core_regs + self.split_p1, (nreg[0], self.core_regs)
+        for _ in range(self.latency - 1 - nreg[0]):
             s = stage(s)
         m.d.comb += [self.o_valid.eq(s["valid"]), self.o_result.eq(s["r1"]), self.o_result2.eq(s["r2"]),
                      self.o_flags.eq(s["fl"])]

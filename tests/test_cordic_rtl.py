@@ -154,6 +154,64 @@ def test_amaranth_sim_back_to_back(fmt):
             assert r2 == e2, (c, hex(r2), hex(e2))
 
 
+@pytest.mark.parametrize("extra", [1, 2])
+def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra):
+    """One cycle more than the datapath minimum splits stage P1; more adds delay registers: exact
+    latency and golden bits either way."""
+    import dataclasses
+    fmt = isa.BINARY32
+    base = Cordic(fmt)
+    base._MustUse__silence = True
+    spec = isa.UNITS["cordic"]
+    lat = base.core_regs + 1 + extra
+    monkeypatch.setitem(isa.UNITS, "cordic", dataclasses.replace(spec, latency={**spec.latency, fmt.name: lat}))
+    cases = case_list(fmt, 48, seed=11 + extra)
+    got_lat, outs = _simulate(fmt, list(cases))
+    assert got_lat == lat and len(outs) == len(cases)
+    for (t_out, r1, r2, fl), (t_in, c) in zip(outs, enumerate(cases)):
+        assert t_out == t_in + lat - 1
+        e1, e2, ef = expected(fmt, c)
+        assert (r1, fl) == (e1, ef), (c, hex(r1), hex(e1), fl, ef)
+        if e2 is not None:
+            assert r2 == e2, (c, hex(r2), hex(e2))
+
+
+@pytest.mark.parametrize("interval", [2, 11])
+def test_amaranth_sim_folded_stages(monkeypatch, interval):
+    """An issue interval R in rtl/isa.py folds the iterations onto N/(2R) physical stages that
+    each run R iteration groups: same latency, same bits, for operations R or more cycles apart."""
+    import dataclasses
+    fmt = isa.BINARY32
+    spec = isa.UNITS["cordic"]
+    monkeypatch.setitem(isa.UNITS, "cordic", dataclasses.replace(
+        spec, interval={**spec.interval, fmt.name: interval}))
+    dut = Cordic(fmt)
+    dut._MustUse__silence = True
+    assert dut.stages * interval == g.params(fmt).N // 2
+    cases = case_list(fmt, 40, seed=interval)
+    rng = random.Random(interval)
+    schedule = []
+    for c in cases:                       # R, R+1 or a few more cycles apart
+        schedule += [c] + [None] * (interval - 1 + rng.choice((0, 0, 1, 3)))
+    lat, outs = _simulate(fmt, schedule)
+    issued = [(t, c) for t, c in enumerate(schedule) if c is not None]
+    assert lat == isa.latency("cordic", fmt.name) and len(outs) == len(issued)
+    for (t_out, r1, r2, fl), (t_in, c) in zip(outs, issued):
+        assert t_out == t_in + lat - 1
+        e1, e2, ef = expected(fmt, c)
+        assert (r1, fl) == (e1, ef), (c, hex(r1), hex(e1), fl, ef)
+        if e2 is not None:
+            assert r2 == e2, (c, hex(r2), hex(e2))
+
+
+def test_interval_must_divide_the_iteration_groups(monkeypatch):
+    import dataclasses
+    spec = isa.UNITS["cordic"]
+    monkeypatch.setitem(isa.UNITS, "cordic", dataclasses.replace(spec, interval={**spec.interval, "binary32": 3}))
+    with pytest.raises(ValueError, match="cordic issue interval 3 must divide the 22 iteration groups"):
+        Cordic(isa.BINARY32)
+
+
 def test_amaranth_sim_specials_binary32():
     fmt = isa.BINARY32
     sp = _specials(fmt)

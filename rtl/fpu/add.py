@@ -11,6 +11,9 @@ outputs are always registered):
 4. leading-zero count -- cut ``lz`` -- normalising left shift          -- cut ``norm``
 5. round and pack (:func:`rtl.fpu.common.round_pack`, cuts ``round``, ``pack``), result
    multiplexer                                                          -> output registers
+
+(cut ``norm`` sits inside ``round_pack``, after its exponent terms, which it computes beside the
+normalising shift.)
 """
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal
@@ -40,7 +43,7 @@ class FPAdd(wiring.Component):
 
     UNIT = "fadd"
     # cut points, in the order they get a register as the latency grows
-    CUTS = ("add", "norm", "unpack", "round", "pack", "lz", "align")
+    CUTS = ("add", "norm", "unpack", "round", "align", "pack", "lz")
 
     def __init__(self, fmt):
         self.fmt = check_format("FPAdd", fmt, self)
@@ -114,11 +117,8 @@ class FPAdd(wiring.Component):
         st = pipe.stage
         norm, lz = normalise(m, live["total"], "norm", pipe)
         live = {k: pipe.delay(v, st, k) for k, v in live.items() if k != "total"}
-        e3 = Signal(es)
-        m.d.comb += e3.eq(live["bexp"] + 1 - lz)
-        live = pipe.carry("norm", {**live, "norm": norm, "e3": e3})
         st = pipe.stage
-        bits, flags = round_pack(m, fmt, live["bsgn"], live["e3"], live["norm"], Const(0, 1), live["rm"],
+        bits, flags = round_pack(m, fmt, live["bsgn"], (live["bexp"] + 1, lz), norm, Const(0, 1), live["rm"],
                                  live["ftz"], "rnd", pipe)
         live = {k: pipe.delay(v, st, k) for k, v in live.items() if k in ("v", "sp", "spb", "spf", "zsgn", "zero")}
         res = Signal(fmt.width)

@@ -266,8 +266,11 @@ def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name, pipe=None):
     same sign with UF|NX; a tiny result that rounds to zero or up to the smallest normal is kept
     (as in :mod:`golden.softfloat`).
 
-    With a :class:`Pipeline` two cuts may sit inside: ``"round"`` after the subnormal (right) shift
-    and the exponent tests, ``"pack"`` after the rounding increment and the packing add.
+    With a :class:`Pipeline` three cuts may sit inside: ``"norm"`` after the exponent terms (the
+    subnormal shift distance, the biased exponent, the overflow and tininess tests of ``exp``; a
+    caller normalising ``sig`` just before passes the unregistered shift result), ``"round"`` after
+    the subnormal (right) shift with sticky, ``"pack"`` after the rounding increment and the packing
+    add.
     """
     p, eb = fmt.precision, fmt.exp_bits
     w = len(sig)
@@ -276,6 +279,32 @@ def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name, pipe=None):
     emax = fmt.bias
     es = exp_shape(fmt)
 
+    # exponent terms (they depend on ``exp`` alone, so they sit before the "norm" cut, beside the
+    # normalising shift that produces ``sig``).  ``exp`` may be a pair (hi, lz) meaning hi - lz, the
+    # exponent after a normalising shift by lz: then every term is one adder after lz (emin - hi and
+    # hi - emin are formed beside the leading-zero count) and a comparison with a constant.
+    hi, lz = exp if isinstance(exp, tuple) else (exp, Const(0, 1))
+    dist = Signal(es, name=f"{name}_dist")         # emin - exp: the subnormal shift distance
+    nb = Signal(es, name=f"{name}_nb")
+    m.d.comb += [nb.eq(emin - hi), dist.eq(nb + lz)]
+    braw = Signal(es, name=f"{name}_braw")          # exp - emin
+    pb = Signal(es, name=f"{name}_pb")
+    m.d.comb += [pb.eq(hi - emin), braw.eq(pb - lz)]
+    amount = Signal(range(w + 2), name=f"{name}_damt")
+    m.d.comb += amount.eq(Mux(dist <= 0, 0, Mux(dist > w + 1, w + 1, dist[:len(amount)])))
+    base = Signal(eb, name=f"{name}_base")       # biased exponent - 1 for normals, 0 for subnormals
+    m.d.comb += base.eq(Mux(dist <= 0, braw[:eb], 0))
+    big = Signal(name=f"{name}_big")
+    m.d.comb += big.eq(dist < emin - emax)       # exp > emax
+    below = Signal(name=f"{name}_below")         # exp < emin - 1: tiny whatever the rounding
+    m.d.comb += below.eq(dist > 1)
+    edge = Signal(name=f"{name}_edge")           # exp == emin - 1: tiny unless rounding carries to emin
+    m.d.comb += edge.eq(dist == 1)
+    if pipe is not None:
+        sig, sticky, amount, base, big, below, edge, sign, rm, ftz = pipe.cut(
+            "norm", sig=sig, sticky=sticky, amount=amount, base=base, big=big, below=below, edge=edge,
+            sign=sign, rm=rm, ftz=ftz)
+
     # rounding at the normal position, for the tininess test only
     r_n = sig[w - p - 1]
     s_n = sig[:w - p - 1].any() | sticky
@@ -283,18 +312,9 @@ def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name, pipe=None):
     carry_n = sig[w - p:].all() & inc_n
 
     # denormalise (only when exp < emin)
-    dist = Signal(es, name=f"{name}_dist")
-    m.d.comb += dist.eq(emin - exp)
-    amount = Signal(range(w + 2), name=f"{name}_damt")
-    m.d.comb += amount.eq(Mux(dist <= 0, 0, Mux(dist > w + 1, w + 1, dist[:len(amount)])))
     sig_d, lost = shift_right_sticky(m, sig, amount, f"{name}_den")
-
-    base = Signal(eb, name=f"{name}_base")       # biased exponent - 1 for normals, 0 for subnormals
-    m.d.comb += base.eq(Mux(exp >= emin, (exp - emin)[:eb], 0))
-    big = Signal(name=f"{name}_big")
-    m.d.comb += big.eq(exp > emax)
     tiny = Signal(name=f"{name}_tiny")
-    m.d.comb += tiny.eq((exp < emin - 1) | ((exp == emin - 1) & ~carry_n))
+    m.d.comb += tiny.eq(below | (edge & ~carry_n))
     low = Signal(name=f"{name}_low")
     m.d.comb += low.eq(sig_d[:w - p - 1].any() | lost | sticky)
     if pipe is not None:

@@ -19,7 +19,7 @@ Datapath:
    its significand at the top of a common field with the exponent of that top bit, special
    results                                                            -- cut ``unpack``
 2. normalise (leading-zero count -- cut ``lz`` -- left shift); FTOI: align to the binary point
-   (right shift with sticky)                                          -- cut ``norm``
+   (right shift with sticky)                     -- cut ``norm`` (inside round_pack, and beside it)
 3. round and pack to the target format (:func:`rtl.fpu.common.round_pack`, cuts ``round``,
    ``pack``); FTOI: increment (beside ``round``), negate and range check; result multiplexer
                                                                       -> output registers
@@ -133,8 +133,7 @@ class FPConvert(wiring.Component):
         live = {k: pipe.delay(v, st, k) for k, v in live.items()}
         exp1 = pipe.delay(exp1, st, "exp")
         sig1 = pipe.delay(sig1, st, "sig")
-        nexp = Signal(es)
-        m.d.comb += nexp.eq(exp1 - lz)
+        nexp = (exp1, lz)        # exponent after the normalising shift: exp1 - lz
         big = Signal()
         m.d.comb += big.eq(exp1 > 31)
         amount = Signal(range(sw + 34))
@@ -142,30 +141,30 @@ class FPConvert(wiring.Component):
         m.d.comb += dist.eq(31 - exp1)
         m.d.comb += amount.eq(Mux(dist < 0, 0, Mux(dist > sw + 32, sw + 32, dist[:len(amount)])))
         fixed, lost = shift_right_sticky(m, Cat(Const(0, 32), sig1), amount, "fix")
-        live = pipe.carry("norm", {**live, "ns": nsig, "ne": nexp, "fx": fixed, "lost": lost,
-                                   "inv": live.pop("nan") | big})
+        live["inv"] = live.pop("nan") | big
 
-        # ---- round / finish; the outputs are registered
-        fx2, sg2, rm2 = live.pop("fx"), live["sg"], live["rm"]
+        # ---- FTOI: increment (its own branch through cut "norm")
+        st = pipe.stage
+        ftoi = pipe.fork()
+        fx2, lost2, sg_i, rm_i = ftoi.cut("norm", fx=fixed, lost=lost, sg=live["sg"], rm=live["rm"])
         ipart = fx2[sw:sw + 32]
         rnd = fx2[sw - 1]
-        stk = fx2[:sw - 1].any() | live.pop("lost")
-        inc = round_increment(rm2, sg2, ipart[0], rnd, stk)
+        stk = fx2[:sw - 1].any() | lost2
+        inc = round_increment(rm_i, sg_i, ipart[0], rnd, stk)
         mag = Signal(33)
         m.d.comb += mag.eq(ipart + inc)
 
+        # ---- round and pack to the target format (cut "norm" inside round_pack)
         pad = max(0, p + 2 - sw)
-        ns2, ne2 = live["ns"], live["ne"]
-        tsig = Cat(Const(0, pad), ns2) if pad else ns2
-        st = pipe.stage
-        ftz2 = live["ftz"]
+        tsig = Cat(Const(0, pad), nsig) if pad else nsig
+        sg, rm, ftz = live["sg"], live["rm"], live["ftz"]
         if wide:
-            b64, f64 = round_pack(m, isa.BINARY64, sg2, ne2, tsig, Const(0, 1), rm2, ftz2, "r64", pipe.fork())
-            b32, f32 = round_pack(m, isa.BINARY32, sg2, ne2, ns2, Const(0, 1), rm2, ftz2, "r32", pipe)
+            b64, f64 = round_pack(m, isa.BINARY64, sg, nexp, tsig, Const(0, 1), rm, ftz, "r64", pipe.fork())
+            b32, f32 = round_pack(m, isa.BINARY32, sg, nexp, nsig, Const(0, 1), rm, ftz, "r32", pipe)
         else:
-            b32, f32 = round_pack(m, isa.BINARY32, sg2, ne2, tsig, Const(0, 1), rm2, ftz2, "r32", pipe)
+            b32, f32 = round_pack(m, isa.BINARY32, sg, nexp, tsig, Const(0, 1), rm, ftz, "r32", pipe)
         live = {k: pipe.delay(live[k], st, k) for k in ("v", "op", "sp", "spb", "spf", "sg", "inv")}
-        mag, inexact = pipe.delay(mag, st, "mag"), pipe.delay(rnd | stk, st, "inexact")
+        mag, inexact = pipe.delay(mag, ftoi.stage, "mag"), pipe.delay(rnd | stk, ftoi.stage, "inexact")
         sg2, op2 = live["sg"], live["op"]
         i_over = Mux(sg2, mag > (1 << 31), mag > (1 << 31) - 1)
         i_res = Signal(32)

@@ -28,7 +28,7 @@ Datapath (cycle = count since issue):
 * cycles C+1 .. C+1+K: normalise Q (one position), round and pack
   (:func:`rtl.fpu.common.round_pack`) over K+1 cycles, register the result.  K = ``round_cuts_for``
   is the number of the round/pack cut points (:data:`ROUND_CUTS`) that fit once the recurrence has
-  its C cycles: L - 3 - C, at most 2;
+  its C cycles: L - 3 - C, at most 3;
 * cycle L-1: ``o_valid`` with the held result.
 """
 
@@ -53,7 +53,7 @@ __all__ = ["FPDivSqrt", "DIGITS", "ROUND_CUTS", "steps_for", "round_cuts_for"]
 
 DIGITS = {"binary32": 13, "binary64": 28}   # radix-4 digits at least: 2*DIGITS >= precision + 2
 MAX_STEPS = 4                               # radix-4 digits per cycle at most (radix 256)
-ROUND_CUTS = ("round", "pack")              # registers inside the rounding, in the order they are added
+ROUND_CUTS = ("round", "pack", "norm")      # registers inside the rounding, in the order they are added
 
 
 def steps_for(fmt_name, latency):

@@ -75,12 +75,9 @@ class FPMul(wiring.Component):
         st = pipe.stage
         norm, lz = normalise(m, live.pop("prod"), "norm", pipe)
         live = {k: pipe.delay(v, st, k) for k, v in live.items()}
-        e3 = Signal(es)
-        m.d.comb += e3.eq(live["e"] - lz)
-        live = pipe.carry("norm", {**live, "norm": norm, "e3": e3})
         st = pipe.stage
-        bits, flags = round_pack(m, fmt, live["sgn"], live["e3"], live["norm"], Const(0, 1), live["rm"],
-                                 live["ftz"], "rnd", pipe)
+        bits, flags = round_pack(m, fmt, live["sgn"], (live["e"], lz), norm, Const(0, 1), live["rm"], live["ftz"],
+                                 "rnd", pipe)
         v, sp, spb, spf = (pipe.delay(live[k], st, k) for k in ("v", "sp", "spb", "spf"))
         v, res, flg = pipe.finish(v=v, res=Mux(sp, spb, bits), flg=Mux(sp, spf, flags))
         m.d.sync += [self.o_valid.eq(v), self.o_result.eq(res), self.o_flags.eq(flg)]
