@@ -60,13 +60,14 @@ def _settings(image, rounding, ftz, cycle_limit, start_pc):
         raise ValueError(f"run: start_pc {pc} does not fit in 16 bits")
     if not 0 <= cycle_limit < 1 << 32:
         raise ValueError(f"run: cycle_limit {cycle_limit} does not fit in 32 bits")
-    mode = int(rounding) | (4 if ftz else 0)
+    mode = isa.csr_field(CSR.MODE, "rounding").put(int(rounding)) | isa.csr_field(CSR.MODE, "fast").put(int(ftz))
     return mode, pc, int(cycle_limit)
 
 
 def _result(cycles, status, halt_pc, flags, fregs, aregs, strides, zn, dmem):
     from golden.iss import RunResult
-    return RunResult(cycles=cycles, halt_reason=HaltReason((status >> 4) & 0xF), halt_pc=halt_pc, flags=flags,
+    reason = HaltReason(isa.csr_field(CSR.STATUS, "halt_reason").get(status))
+    return RunResult(cycles=cycles, halt_reason=reason, halt_pc=halt_pc, flags=flags,
                      fregs=fregs, aregs=aregs, strides=strides, zflag=bool(zn & 1), nflag=bool(zn & 2),
                      fcc=bool(zn & 4), dmem=dmem)
 
@@ -188,7 +189,7 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
                 await write(CSR_BASE | CSR.MODE, job.mode)
                 await write(CSR_BASE | CSR.START_PC, job.pc)
                 await write(CSR_BASE | CSR.CYCLE_LIMIT, job.limit)
-                await write(CSR_BASE | CSR.CTRL, 1)
+                await write(CSR_BASE | CSR.CTRL, isa.csr_field(CSR.CTRL, "start").put())
                 n = 0
                 while not ctx.get(dut.done):
                     await tick()

@@ -88,6 +88,21 @@ def _delay(m, value, n, name):
     return value
 
 
+# Register-file ports: write ports lowest priority first (C2, C, D, M, A (fadd, fcvt, fcmp, fsgn), L),
+# read ports (the f-register fields read in D)
+WRITE_PORTS = ("c2", "c", "d", "m", *A_UNITS, "l")
+READ_PORTS = ("a_s1", "a_s2", "m_s1", "m_s2", "x_s1", "x_s2", "mem_r")
+
+
+class _Unit:
+    """What a slot hands to the shared logic: ``issue`` (an operation starts this cycle; the drain
+    counter then needs ``pend`` = latency - 1 more cycles) and ``written`` (its result is written
+    this cycle: its IEEE flags count)."""
+
+    def __init__(self, name, unit, issue, written, pend):
+        self.name, self.unit, self.issue, self.written, self.pend = name, unit, issue, written, pend
+
+
 class RAP(wiring.Component):
     def __init__(self, fmt="binary32", ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
         self.fmt = check_format(fmt)
@@ -103,271 +118,328 @@ class RAP(wiring.Component):
             "done": Out(1),
         })
 
+    # ---- structure -------------------------------------------------------------------------
+
     def elaborate(self, platform):
         m = Module()
-        fmt = self.fmt
-        W = fmt.width
-        fname = fmt.name
-        lat = {u: isa.latency(u, fname) for u in isa.UNITS}
+        self._m = m
+        self.lat = {u: isa.latency(u, self.fmt.name) for u in isa.UNITS}
+        m.submodules.seq = self.seq = seq = Sequencer(self.ucode_depth)
+        m.submodules.ucode = self.ucode = MicrocodeMemory(self.ucode_depth)
+        m.submodules.dmem = self.dmem = DataMemory(self.fmt.width, self.dmem_depth)
+        m.submodules.alu = self.alu = AddressALU()
+        m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS))
+        self.wport = {name: k for k, name in enumerate(WRITE_PORTS)}
+        self.fcc = Signal(name="fcc")
+        self.csr = self._csr_registers()
+        m.d.comb += [self.ucode.f_addr.eq(seq.fetch_addr), seq.fetch_data.eq(self.ucode.f_data),
+                     seq.start_pc.eq(self.csr[CSR.START_PC]), seq.cycle_limit.eq(self.csr[CSR.CYCLE_LIMIT]),
+                     seq.z.eq(self.alu.z), seq.n.eq(self.alu.n), seq.fcc.eq(self.fcc), self.done.eq(seq.done),
+                     self.rf.dbg_en.eq(~seq.busy)]
+        self._decode_stage()
+        self._address_alu()
+        units = [self._memory_slot(), *self._add_slot(), *self._mul_slot(), *self._x_slot()]
+        units = [u for u in units if u is not None]
+        self._drain(units)
+        self._host_control()
+        self._flags(units)
+        self._host_memories()
+        self._host_reads()
+        self._probes(units)
+        return m
 
-        m.submodules.seq = seq = Sequencer(self.ucode_depth)
-        m.submodules.ucode = ucode = MicrocodeMemory(self.ucode_depth)
-        m.submodules.dmem = dmem = DataMemory(W, self.dmem_depth)
-        m.submodules.alu = alu = AddressALU()
-        # write ports, lowest priority first: C2, C, D, M, A (fadd, fcvt, fcmp, fsgn), L
-        wports = ["c2", "c", "d", "m", *A_UNITS, "l"]
-        rports = ["a_s1", "a_s2", "m_s1", "m_s2", "x_s1", "x_s2", "mem_r"]
-        m.submodules.rf = rf = RegFile(W, len(rports), len(wports))
-        wp = {name: k for k, name in enumerate(wports)}
+    def _resolve_rm(self, rm_field):
+        """The rounding mode a unit gets: the RM field 1..4 minus one, otherwise MODE.rounding."""
+        rm = Signal(2)
+        mode = self.csr[CSR.MODE]
+        self._m.d.comb += rm.eq(Mux((rm_field >= 1) & (rm_field <= 4), rm_field - 1, mode[:2]))
+        return rm
 
-        m.d.comb += [ucode.f_addr.eq(seq.fetch_addr), seq.fetch_data.eq(ucode.f_data)]
+    def _ftz(self):
+        f = isa.csr_field(CSR.MODE, "fast")
+        return self.csr[CSR.MODE][f.lsb]
 
-        # ---- CSRs
-        mode = Signal(3, name="mode")            # bits 1:0 rounding, bit 2 fast mode
-        start_pc = Signal(16, name="start_pc")
-        cycle_limit = Signal(32, name="cycle_limit")
-        flags = Signal(5, name="flags")
-        fcc = Signal(name="fcc")
-        start_ignored = Signal(name="start_ignored")
-        ucode_ignored = Signal(name="ucode_write_ignored")
-        m.d.comb += [seq.start_pc.eq(start_pc), seq.cycle_limit.eq(cycle_limit),
-                     seq.z.eq(alu.z), seq.n.eq(alu.n), seq.fcc.eq(fcc), self.done.eq(seq.done)]
+    # ---- D stage ---------------------------------------------------------------------------
 
-        # ---- D stage: operand read (write-through register file) and address generation
+    def _decode_stage(self):
+        """Operand read (write-through register file) and address generation, registered into I."""
+        m, seq, rf, alu = self._m, self.seq, self.rf, self.alu
         d = seq.d_insn
-        for k, name in enumerate(rports):
+        for k, name in enumerate(READ_PORTS):
             m.d.comb += rf.rd_addr[k].eq(getattr(d, name))
         m.d.comb += [alu.d_ar.eq(d.mem_ar), alu.d_off.eq(d.mem_off), alu.d_mode.eq(d.mem_mode),
                      alu.d_li.eq(seq.d_li)]
-        opnd = {}
-        for k, name in enumerate(rports):
-            r = Signal(W, name=f"i_{name}_val")
+        self.opnd = {}
+        for k, name in enumerate(READ_PORTS):
+            r = Signal(self.fmt.width, name=f"i_{name}_val")
             m.d.sync += r.eq(rf.rd_data[k])
-            opnd[name] = r
-        i_addr = Signal(16, name="i_addr")
-        m.d.sync += i_addr.eq(alu.d_addr)
+            self.opnd[name] = r
+        self.i_addr = Signal(16, name="i_addr")
+        m.d.sync += self.i_addr.eq(alu.d_addr)
 
-        # ---- I stage
+    # ---- I stage: slots ----------------------------------------------------------------------
+
+    def _address_alu(self):
+        m, seq, alu = self._m, self.seq, self.alu
         iw = seq.i_insn
-        issue = seq.issue
-        ftz = mode[2]
-
-        def resolve(rm_field):
-            rm = Signal(2)
-            m.d.comb += rm.eq(Mux((rm_field >= 1) & (rm_field <= 4), rm_field - 1, mode[:2]))
-            return rm
-
-        # address ALU and post-increment
         mem_active = Signal()
         m.d.comb += mem_active.eq((iw.mem_op == MemOp.LD) | (iw.mem_op == MemOp.ST))
-        m.d.comb += [alu.issue.eq(issue), alu.i_op.eq(iw.al_op), alu.i_d.eq(iw.al_d), alu.i_s.eq(iw.al_s),
+        m.d.comb += [alu.issue.eq(seq.issue), alu.i_op.eq(iw.al_op), alu.i_d.eq(iw.al_d), alu.i_s.eq(iw.al_s),
                      alu.i_imm.eq(iw.al_imm), alu.i_li.eq(seq.i_li), alu.i_mem.eq(mem_active),
                      alu.i_mode.eq(iw.mem_mode), alu.i_ar.eq(iw.mem_ar)]
 
-        # memory slot
+    def _write_back(self, port, valid, dest, data):
+        rf, k = self.rf, self.wport[port]
+        self._m.d.comb += [rf.wr_en[k].eq(valid), rf.wr_addr[k].eq(dest), rf.wr_data[k].eq(data)]
+
+    def _memory_slot(self):
+        """Loads and stores (port L); returns the load as a pseudo unit for the drain counter."""
+        m, seq, dmem = self._m, self.seq, self.dmem
+        iw, issue = seq.i_insn, seq.issue
         is_ld, is_st = Signal(name="i_load"), Signal(name="i_store")
         m.d.comb += [is_ld.eq(issue & (iw.mem_op == MemOp.LD)), is_st.eq(issue & (iw.mem_op == MemOp.ST))]
-        m.d.comb += [dmem.c_addr.eq(i_addr), dmem.c_re.eq(is_ld), dmem.c_we.eq(is_st),
-                     dmem.c_wdata.eq(opnd["mem_r"])]
-        ld_tag = Signal(data.StructLayout({"valid": 1, "dest": 6}), name="load_tag")
-        m.d.comb += [ld_tag.valid.eq(is_ld), ld_tag.dest.eq(iw.mem_r)]
-        ld_w = _delay(m, ld_tag, lat["load"] - 1, "load_tag")
-        m.d.comb += [rf.wr_en[wp["l"]].eq(ld_w.valid), rf.wr_addr[wp["l"]].eq(ld_w.dest),
-                     rf.wr_data[wp["l"]].eq(dmem.c_rdata)]
+        m.d.comb += [dmem.c_addr.eq(self.i_addr), dmem.c_re.eq(is_ld), dmem.c_we.eq(is_st),
+                     dmem.c_wdata.eq(self.opnd["mem_r"])]
+        tag = Signal(data.StructLayout({"valid": 1, "dest": 6}), name="load_tag")
+        m.d.comb += [tag.valid.eq(is_ld), tag.dest.eq(iw.mem_r)]
+        t = _delay(m, tag, self.lat["load"] - 1, "load_tag")
+        self._write_back("l", t.valid, t.dest, dmem.c_rdata)
+        return _Unit("load", None, is_ld, None, self.lat["load"] - 1)
 
-        units = {}
-        pend = []                 # (select signal, latency - 1) for the drain counter
-        flag_terms = []
-        pend.append((is_ld, lat["load"] - 1))
+    def _start_unit(self, uname, sel, op, a, b, rm):
+        """Instantiate unit ``uname`` (None if its RTL is absent) and drive its inputs."""
+        cls = _unit_class(uname)
+        if cls is None:
+            return None
+        self._m.submodules[uname] = unit = cls(self.fmt)
+        self._m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(op), unit.i_a.eq(a), unit.i_b.eq(b)]
+        for port, val in (("i_rm", self._resolve_rm(rm)), ("i_ftz", self._ftz())):
+            if hasattr(unit, port):
+                self._m.d.comb += getattr(unit, port).eq(val)
+        return unit
 
-        # add-class units (port A)
-        a_ops_by_unit = {}
-        for op in isa.OPS:
-            if op.slot == "add" and (W == 64 or not op.binary64_only):
-                a_ops_by_unit.setdefault(op.unit, []).append(op)
+    def _issue(self, name, cond):
+        sel = Signal(name=f"{name}_issue")
+        self._m.d.comb += sel.eq(self.seq.issue & cond)
+        return sel
+
+    def _add_slot(self):
+        """The add-class units behind port A; compares write fcc instead of a register."""
+        m, iw, W = self._m, self.seq.i_insn, self.fmt.width
+        out = []
         for uname in A_UNITS:
-            cls = _unit_class(uname)
-            if cls is None:
+            ops = [o for o in isa.OPS if o.slot == "add" and o.unit == uname and (W == 64 or not o.binary64_only)]
+            sel = self._issue(uname, Cat(*(iw.a_op == o.op for o in ops)).any())
+            unit = self._start_unit(uname, sel, iw.a_op, self.opnd["a_s1"], self.opnd["a_s2"], iw.a_rm)
+            if unit is None:
                 continue
-            unit = cls(fmt)
-            m.submodules[uname] = units[uname] = unit
-            ops = a_ops_by_unit[uname]
-            sel = Signal(name=f"{uname}_issue")
-            m.d.comb += sel.eq(issue & Cat(*(iw.a_op == o.op for o in ops)).any())
-            m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(iw.a_op), unit.i_a.eq(opnd["a_s1"]),
-                         unit.i_b.eq(opnd["a_s2"]), unit.i_rm.eq(resolve(iw.a_rm)), unit.i_ftz.eq(ftz)]
-            L = lat[uname]
-            pend.append((sel, L - 1))
+            L = self.lat[uname]
             cmp_ops = [o.op for o in ops if o.writes_fcc]
             tag = Signal(data.StructLayout({"valid": 1, "dest": 6, "cmp": 1}), name=f"{uname}_tag")
             m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.a_d)]
             if cmp_ops:
                 m.d.comb += tag.cmp.eq(Cat(*(iw.a_op == o for o in cmp_ops)).any())
             t = _delay(m, tag, L - 1, f"{uname}_tag")
-            k = wp[uname]
-            m.d.comb += [rf.wr_en[k].eq(t.valid & ~t.cmp), rf.wr_addr[k].eq(t.dest), rf.wr_data[k].eq(unit.o_result)]
-            flag_terms.append(Mux(t.valid, unit.o_flags, 0))
+            self._write_back(uname, t.valid & ~t.cmp, t.dest, unit.o_result)
             if cmp_ops:
                 with m.If(t.valid & t.cmp):
-                    m.d.sync += fcc.eq(unit.o_fcc)
+                    m.d.sync += self.fcc.eq(unit.o_fcc)
+            out.append(_Unit(uname, unit, sel, t.valid, L - 1))
+        return out
 
-        # multiplier (port M)
-        cls = _unit_class("fmul")
-        if cls is not None:
-            m.submodules.fmul = units["fmul"] = unit = cls(fmt)
-            sel = Signal(name="fmul_issue")
-            m.d.comb += sel.eq(issue & (iw.m_op == MOp.MUL))
-            m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(iw.m_op), unit.i_a.eq(opnd["m_s1"]),
-                         unit.i_b.eq(opnd["m_s2"]), unit.i_rm.eq(resolve(iw.m_rm)), unit.i_ftz.eq(ftz)]
-            L = lat["fmul"]
-            pend.append((sel, L - 1))
-            tag = Signal(data.StructLayout({"valid": 1, "dest": 6}), name="fmul_tag")
-            m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.m_d)]
-            t = _delay(m, tag, L - 1, "fmul_tag")
-            k = wp["m"]
-            m.d.comb += [rf.wr_en[k].eq(t.valid), rf.wr_addr[k].eq(t.dest), rf.wr_data[k].eq(unit.o_result)]
-            flag_terms.append(Mux(t.valid, unit.o_flags, 0))
+    def _mul_slot(self):
+        m, iw = self._m, self.seq.i_insn
+        sel = self._issue("fmul", iw.m_op == MOp.MUL)
+        unit = self._start_unit("fmul", sel, iw.m_op, self.opnd["m_s1"], self.opnd["m_s2"], iw.m_rm)
+        if unit is None:
+            return []
+        L = self.lat["fmul"]
+        tag = Signal(data.StructLayout({"valid": 1, "dest": 6}), name="fmul_tag")
+        m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.m_d)]
+        t = _delay(m, tag, L - 1, "fmul_tag")
+        self._write_back("m", t.valid, t.dest, unit.o_result)
+        return [_Unit("fmul", unit, sel, t.valid, L - 1)]
 
-        # divide / square root (port D): not pipelined; a new operation abandons the one in flight
-        cls = _unit_class("fdiv")
-        if cls is not None:
-            m.submodules.fdiv = units["fdiv"] = unit = cls(fmt)
-            sel = Signal(name="fdiv_issue")
-            m.d.comb += sel.eq(issue & ((iw.x_op == XOp.DIV) | (iw.x_op == XOp.SQRT)))
-            m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(iw.x_op), unit.i_a.eq(opnd["x_s1"]),
-                         unit.i_b.eq(opnd["x_s2"]), unit.i_rm.eq(resolve(iw.x_rm)), unit.i_ftz.eq(ftz)]
-            pend.append((sel, lat["fdiv"] - 1))
-            dest = Signal(6, name="fdiv_dest")
-            with m.If(sel):
-                m.d.sync += dest.eq(iw.x_d)
-            k = wp["d"]
-            m.d.comb += [rf.wr_en[k].eq(unit.o_valid), rf.wr_addr[k].eq(dest), rf.wr_data[k].eq(unit.o_result)]
-            flag_terms.append(Mux(unit.o_valid, unit.o_flags, 0))
+    def _x_slot(self):
+        return [u for u in (self._divider(), self._cordic()) if u is not None]
 
-        # CORDIC (ports C and C2)
-        cls = _unit_class("cordic")
-        if cls is not None:
-            m.submodules.cordic = units["cordic"] = unit = cls(fmt)
-            sel = Signal(name="cordic_issue")
-            m.d.comb += sel.eq(issue & (iw.x_op >= XOp.SIN) & (iw.x_op <= XOp.ATAN2))
-            m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(iw.x_op), unit.i_a.eq(opnd["x_s1"]),
-                         unit.i_b.eq(opnd["x_s2"])]
-            for port, val in (("i_rm", resolve(iw.x_rm)), ("i_ftz", ftz)):
-                if hasattr(unit, port):
-                    m.d.comb += getattr(unit, port).eq(val)
-            L = lat["cordic"]
-            pend.append((sel, L - 1))
-            tag = Signal(data.StructLayout({"valid": 1, "dest": 6, "dest2": 6, "two": 1}), name="cordic_tag")
-            m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.x_d), tag.dest2.eq(iw.x_d2),
-                         tag.two.eq(iw.x_op == XOp.SINCOS)]
-            t = _delay(m, tag, L - 1, "cordic_tag")
-            k, k2 = wp["c"], wp["c2"]
-            m.d.comb += [rf.wr_en[k].eq(t.valid), rf.wr_addr[k].eq(t.dest), rf.wr_data[k].eq(unit.o_result),
-                         rf.wr_en[k2].eq(t.valid & t.two), rf.wr_addr[k2].eq(t.dest2),
-                         rf.wr_data[k2].eq(unit.o_result2)]
-            flag_terms.append(Mux(t.valid, unit.o_flags, 0))
+    def _divider(self):
+        """Divide/sqrt (port D): not pipelined; a new operation abandons the one in flight."""
+        m, iw = self._m, self.seq.i_insn
+        sel = self._issue("fdiv", (iw.x_op == XOp.DIV) | (iw.x_op == XOp.SQRT))
+        unit = self._start_unit("fdiv", sel, iw.x_op, self.opnd["x_s1"], self.opnd["x_s2"], iw.x_rm)
+        if unit is None:
+            return None
+        dest = Signal(6, name="fdiv_dest")
+        with m.If(sel):
+            m.d.sync += dest.eq(iw.x_d)
+        self._write_back("d", unit.o_valid, dest, unit.o_result)
+        return _Unit("fdiv", unit, sel, unit.o_valid, self.lat["fdiv"] - 1)
 
-        # drain counter: the largest latency - 1 among this cycle's issued operations
+    def _cordic(self):
+        """CORDIC (ports C and C2: SINCOS writes its cosine through C2)."""
+        m, iw = self._m, self.seq.i_insn
+        sel = self._issue("cordic", (iw.x_op >= XOp.SIN) & (iw.x_op <= XOp.ATAN2))
+        unit = self._start_unit("cordic", sel, iw.x_op, self.opnd["x_s1"], self.opnd["x_s2"], iw.x_rm)
+        if unit is None:
+            return None
+        L = self.lat["cordic"]
+        tag = Signal(data.StructLayout({"valid": 1, "dest": 6, "dest2": 6, "two": 1}), name="cordic_tag")
+        m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.x_d), tag.dest2.eq(iw.x_d2),
+                     tag.two.eq(iw.x_op == XOp.SINCOS)]
+        t = _delay(m, tag, L - 1, "cordic_tag")
+        self._write_back("c", t.valid, t.dest, unit.o_result)
+        self._write_back("c2", t.valid & t.two, t.dest2, unit.o_result2)
+        return _Unit("cordic", unit, sel, t.valid, L - 1)
+
+    def _drain(self, units):
+        """The drain counter's input: the largest latency - 1 among this cycle's issued operations."""
         pend_lat = Const(0, 7)
-        for sel, v in sorted(pend, key=lambda p: p[1]):
-            pend_lat = Mux(sel, v, pend_lat)
-        m.d.comb += seq.pend_lat.eq(pend_lat)
+        for u in sorted(units, key=lambda u: u.pend):
+            pend_lat = Mux(u.issue, u.pend, pend_lat)
+        self._m.d.comb += self.seq.pend_lat.eq(pend_lat)
 
-        # ---- host bus
-        addr = self.bus_addr
-        region = addr[18:20]
-        we, re = self.bus_we, self.bus_re
-        csr_we = Signal()
-        m.d.comb += csr_we.eq(we & (region == 0))
-        start = Signal(name="host_start")
-        clear = Signal(name="host_clear")
-        m.d.comb += [
-            start.eq(csr_we & (addr[:8] == CSR.CTRL) & self.bus_wdata[0]),
-            clear.eq(csr_we & (addr[:8] == CSR.CTRL) & self.bus_wdata[2]),
-            seq.start.eq(start & ~seq.busy),
-            seq.abort.eq(csr_we & (addr[:8] == CSR.CTRL) & self.bus_wdata[1] & seq.running),
-        ]
-        with m.If(csr_we):
-            with m.Switch(addr[:8]):
-                with m.Case(CSR.MODE):
-                    m.d.sync += mode.eq(self.bus_wdata[:3])
-                with m.Case(CSR.START_PC):
-                    m.d.sync += start_pc.eq(self.bus_wdata[:16])
-                with m.Case(CSR.CYCLE_LIMIT):
-                    m.d.sync += cycle_limit.eq(self.bus_wdata)
-        new_flags = flags
-        for term in flag_terms:
-            new_flags = new_flags | term
-        with m.If(clear | (start & ~seq.busy)):
+    def _flags(self, units):
+        """FLAGS: the IEEE flags of every result written this cycle, ORed in; cleared by START and CLEAR."""
+        m, flags = self._m, self.flags
+        new = flags
+        for u in units:
+            if u.written is not None:
+                new = new | Mux(u.written, u.unit.o_flags, 0)
+        with m.If(self.ctrl["clear"] | self.start_run):
             m.d.sync += flags.eq(0)
         with m.Else():
-            m.d.sync += flags.eq(new_flags)
-        with m.If(clear):
-            m.d.sync += [start_ignored.eq(0), ucode_ignored.eq(0)]
-        with m.If(start & seq.busy):
-            m.d.sync += start_ignored.eq(1)
+            m.d.sync += flags.eq(new)
 
-        # data memory host port: word address (data address << 1) | lane, wrapping modulo the depth
-        dm_sel = region == 1
+    # ---- host bus ----------------------------------------------------------------------------
+
+    def _region(self, name):
+        base, _ = isa.HOST_REGION[name]
+        return self.bus_addr[18:20] == base >> 18
+
+    def _csr_registers(self):
+        """The CSR state: RW registers (MODE, START_PC, CYCLE_LIMIT) with their reset values from
+        ``isa.CSR_MAP``, the FLAGS accumulator, the sticky STATUS bits and the CTRL strobes."""
+        m = self._m
+        regs = {}
+        for c in isa.CSR_MAP.values():
+            if c.access == "RW":
+                regs[c.csr] = Signal(c.width, init=c.reset, name=c.csr.name.lower())
+        self.flags = Signal(isa.CSR_MAP[CSR.FLAGS].width, name="flags")
+        self.sticky = {n: Signal(name=n) for n in ("start_ignored", "ucode_write_ignored")}
+        csr_we = Signal(name="csr_we")
+        m.d.comb += csr_we.eq(self.bus_we & self._region("csr"))
+        self.csr_we = {c: Signal(name=f"csr_we_{c.name.lower()}") for c in CSR}
+        for c, we in self.csr_we.items():
+            m.d.comb += we.eq(csr_we & (self.bus_addr[:8] == c))
+        for c, reg in regs.items():
+            with m.If(self.csr_we[c]):
+                for f in isa.CSR_MAP[c].fields:
+                    m.d.sync += reg[f.lsb:f.lsb + f.width].eq(self.bus_wdata[f.lsb:f.lsb + f.width])
+        self.ctrl = {}
+        for f in isa.CSR_MAP[CSR.CTRL].fields:
+            strobe = Signal(name=f"host_{f.name}")
+            m.d.comb += strobe.eq(self.csr_we[CSR.CTRL] & self.bus_wdata[f.lsb])
+            self.ctrl[f.name] = strobe
+        return regs
+
+    def _host_control(self):
+        """CTRL: START (idle only, else sticky START_IGNORED), ABORT (while running), CLEAR."""
+        m, seq, ctrl = self._m, self.seq, self.ctrl
+        self.start_run = Signal(name="start_run")
+        m.d.comb += [self.start_run.eq(ctrl["start"] & ~seq.busy), seq.start.eq(self.start_run),
+                     seq.abort.eq(ctrl["abort"] & seq.running)]
+        with m.If(ctrl["clear"]):
+            m.d.sync += [s.eq(0) for s in self.sticky.values()]
+        with m.If(ctrl["start"] & seq.busy):
+            m.d.sync += self.sticky["start_ignored"].eq(1)
+
+    def _host_memories(self):
+        """Host ports of the data memory ((address << 1) | lane, wrapping modulo the depth) and the
+        microcode memory ((address << 3) | lane; ignored while busy: sticky UCODE_WRITE_IGNORED)."""
+        m, addr, seq, dmem, ucode = self._m, self.bus_addr, self.seq, self.dmem, self.ucode
+        we, re = self.bus_we, self.bus_re
+        self.dm_sel = dm_sel = self._region("dmem")
         m.d.comb += [dmem.h_addr.eq(addr[1:1 + dmem.abits]), dmem.h_lane.eq(addr[0]),
                      dmem.h_we.eq(we & dm_sel), dmem.h_re.eq(re & dm_sel), dmem.h_wdata.eq(self.bus_wdata)]
-        # microcode host port: (address << 3) | lane; ignored while busy (sticky UCODE_WRITE_IGNORED)
-        uc_sel = we & (region == 2)
+        uc_sel = we & self._region("ucode")
         uc_addr = addr[3:19]
         m.d.comb += [ucode.h_addr.eq(uc_addr[:ucode.abits]), ucode.h_lane.eq(addr[:3]),
                      ucode.h_wdata.eq(self.bus_wdata),
                      ucode.h_we.eq(uc_sel & ~seq.busy & (uc_addr < self.ucode_depth))]
         with m.If(uc_sel & seq.busy):
-            m.d.sync += ucode_ignored.eq(1)
+            m.d.sync += self.sticky["ucode_write_ignored"].eq(1)
 
-        # reads: CSRs and debug are registered here; data memory comes from its read port
+    def _csr_read_values(self):
+        """Every readable CSR's field values, by ``isa.CSR_MAP`` field name."""
+        seq = self.seq
+        values = {
+            CSR.ID: {"width": self.fmt.width, "magic": isa.MAGIC >> 8},
+            CSR.STATUS: {"busy": seq.busy, "done": seq.done, "halt_reason": seq.halt_reason,
+                         **self.sticky},
+            CSR.CYCLES: {"cycles": seq.cycles},
+            CSR.FLAGS: {"flags": self.flags},
+            CSR.HALT_PC: {"pc": seq.halt_pc},
+            CSR.CONFIG: {"log2_ucode_depth": self.ucode_depth.bit_length() - 1,
+                         "log2_dmem_depth": self.dmem_depth.bit_length() - 1,
+                         "word_bytes": (isa.WORD_BITS + 7) // 8},
+        }
+        for c, reg in self.csr.items():
+            values[c] = {f.name: reg[f.lsb:f.lsb + f.width] for f in isa.CSR_MAP[c].fields}
+        return values
+
+    def _csr_read(self):
+        """The CSR read multiplexer, built from ``isa.CSR_MAP`` (W registers and unused indices read 0)."""
+        m = self._m
+        word = Signal(32, name="csr_rdata")
+        values = self._csr_read_values()
+        with m.Switch(self.bus_addr[:8]):
+            for c, info in isa.CSR_MAP.items():
+                if info.access == "W":
+                    continue
+                v = values[c]
+                with m.Case(c):
+                    m.d.comb += word.eq(_pack({f.lsb: (v[f.name], f.width) for f in info.fields}))
+        return word
+
+    def _debug_read(self):
+        """The debug region (while idle): f-register lanes, ar[k], stride[k], Z/N/fcc."""
+        m, alu, rf, seq = self._m, self.alu, self.rf, self.seq
+        word = Signal(32, name="debug_rdata")
+        dbg = self.bus_addr[:8]
+        m.d.comb += rf.dbg_addr.eq(dbg[1:7])
+        with m.If(~seq.busy):
+            with m.If(dbg < 0x80):
+                if self.fmt.width == 64:
+                    m.d.comb += word.eq(rf.dbg_data.word_select(dbg[0], 32))
+                else:
+                    m.d.comb += word.eq(Mux(dbg[0], 0, rf.dbg_data))
+            with m.Elif(dbg < 0x88):
+                m.d.comb += word.eq(Array(alu.ar)[dbg[:3]])
+            with m.Elif(dbg < 0x90):
+                m.d.comb += word.eq(Array(alu.stride)[dbg[:3]])
+            with m.Elif(dbg == 0x90):
+                m.d.comb += word.eq(Cat(alu.z, alu.n, self.fcc))
+        return word
+
+    def _host_reads(self):
+        """bus_rdata: CSR and debug reads registered here; data memory from its synchronous port;
+        the microcode region reads 0."""
+        m = self._m
+        csr_word, dbg_word = self._csr_read(), self._debug_read()
         rdata = Signal(32, name="host_rdata")
-        with m.Switch(region):
-            with m.Case(0):
-                with m.Switch(addr[:8]):
-                    with m.Case(CSR.ID):
-                        m.d.comb += rdata.eq(isa.MAGIC | W)
-                    with m.Case(CSR.STATUS):
-                        m.d.comb += rdata.eq(Cat(seq.busy, seq.done, Const(0, 2), seq.halt_reason,
-                                                 start_ignored, ucode_ignored))
-                    with m.Case(CSR.CYCLES):
-                        m.d.comb += rdata.eq(seq.cycles)
-                    with m.Case(CSR.FLAGS):
-                        m.d.comb += rdata.eq(flags)
-                    with m.Case(CSR.MODE):
-                        m.d.comb += rdata.eq(mode)
-                    with m.Case(CSR.START_PC):
-                        m.d.comb += rdata.eq(start_pc)
-                    with m.Case(CSR.CYCLE_LIMIT):
-                        m.d.comb += rdata.eq(cycle_limit)
-                    with m.Case(CSR.HALT_PC):
-                        m.d.comb += rdata.eq(seq.halt_pc)
-                    with m.Case(CSR.CONFIG):
-                        m.d.comb += rdata.eq((self.ucode_depth.bit_length() - 1)
-                                             | ((self.dmem_depth.bit_length() - 1) << 8)
-                                             | (((isa.WORD_BITS + 7) // 8) << 16))
-            with m.Case(3):
-                dbg = addr[:8]
-                m.d.comb += rf.dbg_addr.eq(dbg[1:7])
-                with m.If(~seq.busy):
-                    with m.If(dbg < 0x80):
-                        if W == 64:
-                            m.d.comb += rdata.eq(rf.dbg_data.word_select(dbg[0], 32))
-                        else:
-                            m.d.comb += rdata.eq(Mux(dbg[0], 0, rf.dbg_data))
-                    with m.Elif(dbg < 0x88):
-                        m.d.comb += rdata.eq(Array(alu.ar)[dbg[:3]])
-                    with m.Elif(dbg < 0x90):
-                        m.d.comb += rdata.eq(Array(alu.stride)[dbg[:3]])
-                    with m.Elif(dbg == 0x90):
-                        m.d.comb += rdata.eq(Cat(alu.z, alu.n, fcc))
+        m.d.comb += rdata.eq(Mux(self._region("csr"), csr_word, Mux(self._region("debug"), dbg_word, 0)))
         rdata_q = Signal(32, name="host_rdata_q")
         dm_q = Signal(name="host_read_dmem")
-        with m.If(re):
-            m.d.sync += [rdata_q.eq(rdata), dm_q.eq(dm_sel)]
-        m.d.comb += self.bus_rdata.eq(Mux(dm_q, dmem.h_rdata, rdata_q))
+        with m.If(self.bus_re):
+            m.d.sync += [rdata_q.eq(rdata), dm_q.eq(self.dm_sel)]
+        m.d.comb += self.bus_rdata.eq(Mux(dm_q, self.dmem.h_rdata, rdata_q))
 
-        # signals for waveform viewers, under readable names (microasm.engines puts them in the .gtkw file)
+    # ---- waveform probes ---------------------------------------------------------------------
+
+    def _probes(self, units):
+        """Signals for waveform viewers, under readable names (microasm.engines puts them in the .gtkw file)."""
+        m, seq, rf, dmem = self._m, self.seq, self.rf, self.dmem
         probes = {}
 
         def probe(name, value):
@@ -381,18 +453,30 @@ class RAP(wiring.Component):
         probes["i_insn"] = seq.i_insn
         for name, value in (("busy", seq.busy), ("cycles", seq.cycles), ("halt_reason", seq.halt_reason)):
             probe(name, value)
-        for name, u in units.items():
-            probe(f"{name}_i_valid", u.i_valid)
-            probe(f"{name}_o_valid", u.o_valid)
-            probe(f"{name}_o_result", u.o_result)
-        for k, port in enumerate(wports):
+        for u in units:
+            if u.unit is not None:
+                probe(f"{u.name}_i_valid", u.unit.i_valid)
+                probe(f"{u.name}_o_valid", u.unit.o_valid)
+                probe(f"{u.name}_o_result", u.unit.o_result)
+        for k, port in enumerate(WRITE_PORTS):
             probe(f"rf_we_{port}", rf.wr_en[k])
             probe(f"rf_waddr_{port}", rf.wr_addr[k])
             probe(f"rf_wdata_{port}", rf.wr_data[k])
         probe("dmem_store", dmem.c_we)
         probe("dmem_load", dmem.c_re)
         probe("dmem_addr", dmem.c_addr)
-        probes["flags"] = flags
-        probes["fcc"] = fcc
+        probes["flags"] = self.flags
+        probes["fcc"] = self.fcc
         self.probes = probes
-        return m
+
+
+def _pack(fields):
+    """A 32-bit value from ``{lsb: (value, width)}`` (values are signals or ints)."""
+    parts, pos = [], 0
+    for lsb in sorted(fields):
+        value, width = fields[lsb]
+        if lsb > pos:
+            parts.append(Const(0, lsb - pos))
+        parts.append(value[:width] if not isinstance(value, int) else Const(value, width))
+        pos = lsb + width
+    return Cat(*parts)

@@ -7,9 +7,27 @@
   one load (synchronous read, data in the next cycle) or one store (written at the end of the
   cycle) per cycle; the host port reads and writes 32-bit lanes.  When the host and a core store
   write the same word in one cycle, the core's store wins (the host write is dropped).
+
+Block RAM (ECP5 DP16KD).  A DP16KD's read on one port of the address the other port writes in
+the same cycle returns an undefined value; a ``Memory`` read port that is not transparent asks
+for the old value there, which block RAM cannot give, so ``synth_ecp5`` used to fall back to
+flip-flops (131,072 for the 4096-word binary32 data memory).  So here the RTL defines the
+collision itself and the block RAM's own value is never used in it:
+
+* the data memory is one 32-bit ``Memory`` per lane (a host write is a whole-word write of one
+  lane memory, no byte enables), and every read is *write-through*: a registered address compare
+  replaces the read data by the data of a write of the same word in the same cycle (either port).
+  A host read of a word the core stores in the same cycle returns the stored value; a core load
+  of a word the host writes in the same cycle returns the host's value (``docs/core.md``);
+* the microcode memory is written by the host only while the core is idle, when the fetched word
+  is discarded (the sequencer starts with an empty pipeline), so a collision is never visible.
+
+Both memories carry the yosys attribute ``no_rw_check`` ("the design does not depend on the value
+a read returns when it collides with a write"), which is what the two points above establish; with
+it ``synth_ecp5`` maps them to DP16KD without its global ``-no-rw-check`` option.
 """
 
-from amaranth.hdl import Module, Signal, unsigned
+from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -19,6 +37,8 @@ from . import isa
 __all__ = ["MicrocodeMemory", "DataMemory", "UCODE_LANES"]
 
 UCODE_LANES = (isa.WORD_BITS + 31) // 32
+# yosys: the design never uses the value a read returns when it collides with another port's write
+NO_RW_CHECK = {"no_rw_check": 1}
 
 
 class MicrocodeMemory(wiring.Component):
@@ -39,7 +59,8 @@ class MicrocodeMemory(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        m.submodules.mem = mem = Memory(shape=unsigned(32 * UCODE_LANES), depth=self.depth, init=[])
+        m.submodules.mem = mem = Memory(shape=unsigned(32 * UCODE_LANES), depth=self.depth, init=[],
+                                        attrs=NO_RW_CHECK)
         rp = mem.read_port(domain="sync")
         wp = mem.write_port(granularity=32)
         m.d.comb += [rp.addr.eq(self.f_addr), rp.en.eq(1), self.f_data.eq(rp.data[:isa.WORD_BITS])]
@@ -75,26 +96,39 @@ class DataMemory(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        m.submodules.mem = mem = Memory(shape=unsigned(self.width), depth=self.depth, init=[])
-        c_rp = mem.read_port(domain="sync")
-        h_rp = mem.read_port(domain="sync")
-        h_wp = mem.write_port(granularity=32)
-        c_wp = mem.write_port()
-        m.d.comb += [
-            c_rp.addr.eq(self.c_addr), c_rp.en.eq(self.c_re), self.c_rdata.eq(c_rp.data),
-            c_wp.addr.eq(self.c_addr), c_wp.en.eq(self.c_we), c_wp.data.eq(self.c_wdata),
-            h_rp.addr.eq(self.h_addr), h_rp.en.eq(self.h_re),
-            h_wp.addr.eq(self.h_addr), h_wp.data.eq(self.h_wdata.replicate(self.lanes)),
-        ]
         # The core's store wins over a host write of the same word in the same cycle.
-        h_ok = self.h_we & ~(self.c_we & (self.c_addr == self.h_addr))
-        for k in range(self.lanes):
-            m.d.comb += h_wp.en[k].eq(h_ok & (self.h_lane == k))
-        lane_q = Signal()
+        h_we = Signal(name="h_we_ok")
+        m.d.comb += h_we.eq(self.h_we & ~(self.c_we & (self.c_addr == self.h_addr)))
+        lane_q = Signal(name="h_lane_q")
         with m.If(self.h_re):
             m.d.sync += lane_q.eq(self.h_lane)
+        h_lanes = []
+        for k in range(self.lanes):
+            c_data, h_data = self._lane(m, k, h_we & (self.h_lane == k))
+            m.d.comb += self.c_rdata[32 * k:32 * k + 32].eq(c_data)
+            h_lanes.append(h_data)
         if self.lanes == 1:
-            m.d.comb += self.h_rdata.eq(h_rp.data & ~lane_q.replicate(32))
+            m.d.comb += self.h_rdata.eq(Mux(lane_q, 0, h_lanes[0]))
         else:
-            m.d.comb += self.h_rdata.eq(h_rp.data.word_select(lane_q, 32))
+            m.d.comb += self.h_rdata.eq(Mux(lane_q, h_lanes[1], h_lanes[0]))
         return m
+
+    def _lane(self, m, k, h_we):
+        """Lane memory ``k`` (bits 32k+31:32k): returns the core and host read data."""
+        mem = Memory(shape=unsigned(32), depth=self.depth, init=[], attrs=NO_RW_CHECK)
+        m.submodules[f"lane{k}"] = mem
+        c_wdata = self.c_wdata[32 * k:32 * k + 32]
+        c_port = (self.c_addr, self.c_re, self.c_we, c_wdata)
+        h_port = (self.h_addr, self.h_re, h_we, self.h_wdata)
+        out = []
+        for name, (addr, re, we, wdata), (o_addr, _, o_we, o_wdata) in (("c", c_port, h_port), ("h", h_port, c_port)):
+            wp = mem.write_port()
+            rp = mem.read_port(domain="sync")
+            m.d.comb += [wp.addr.eq(addr), wp.en.eq(we), wp.data.eq(wdata), rp.addr.eq(addr), rp.en.eq(re)]
+            # a write of the same word in this cycle (at most one: the core's store suppresses a
+            # colliding host write): the read returns its data, never the RAM's collision value
+            hit, byp = Signal(name=f"{name}{k}_collide"), Signal(32, name=f"{name}{k}_bypass")
+            with m.If(re):
+                m.d.sync += [hit.eq(we | (o_we & (o_addr == addr))), byp.eq(Mux(we, wdata, o_wdata))]
+            out.append(Mux(hit, byp, rp.data))
+        return out

@@ -7,10 +7,32 @@
   ``rd_addr[k]`` will hold at the start of the next cycle (this cycle's writes included), so an
   operand read in D and registered into I is exactly "the register as it is at the start of the
   issue cycle".
-* one debug read port (``dbg_addr``/``dbg_data``, the current value) for the host.
+* a debug read (``dbg_addr``/``dbg_data``, the current value) for the host; it borrows the last
+  read port while ``dbg_en`` is high (the core raises it only while idle, when no operand read
+  matters), so it costs no bank of its own.
+
+Implementation: a *live-value table* (LVT) multi-port memory built from one-write, one-read RAMs,
+the organisation that maps to FPGA distributed RAM (ECP5 ``TRELLIS_DPR16X4``: 16 words x 4 bits,
+one synchronous write port and one asynchronous read port):
+
+* bank ``(p, k)`` for write port ``p`` and read port ``k``: a ``nregs`` x ``width`` memory that
+  port ``p`` writes and read port ``k`` reads asynchronously (each write port's memory has
+  ``n_read`` read ports; the synthesiser replicates it per read port);
+* the LVT: per register the number of the port that wrote it last (flip-flops, ``nregs`` x
+  ceil(log2(n_write + 1)) bits), reset to ``n_write``, the code of "never written", which reads
+  as 0 (a register reads 0 until its first write after reset, as before);
+* a read selects bank ``(lvt[addr], k)``; then the write-through bypass takes this cycle's write
+  to the same register, if any.
+
+Priority is resolved before the banks, so at most one port writes a register in a cycle and
+the LVT entry names exactly the bank holding the current value.  Why distributed RAM and not
+block RAM: the operands are read in D from the microinstruction that the microcode memory has
+just delivered and are needed in the same cycle; a block RAM's synchronous read would need the
+addresses a cycle earlier (a longer pipeline), and its 512 x 36 geometry would waste 7/8 of each
+DP16KD on a 64-word bank.
 """
 
-from amaranth.hdl import Cat, Module, Mux, Signal, unsigned
+from amaranth.hdl import Module, Mux, Signal, unsigned
 from amaranth.lib import wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -26,7 +48,7 @@ class RegFile(wiring.Component):
         self.nregs = nregs
         abits = (nregs - 1).bit_length()
         # one narrow signal per port (wide packed vectors simulate slower in Verilator)
-        members = {"dbg_addr": In(abits), "dbg_data": Out(width)}
+        members = {"dbg_en": In(1), "dbg_addr": In(abits), "dbg_data": Out(width)}
         for p in range(n_write):
             members.update({f"wr_en_{p}": In(1), f"wr_addr_{p}": In(abits), f"wr_data_{p}": In(width)})
         for k in range(n_read):
@@ -40,37 +62,79 @@ class RegFile(wiring.Component):
         self.rd_addr = [getattr(self, f"rd_addr_{k}") for k in range(n_read)]
         self.rd_data = [getattr(self, f"rd_data_{k}") for k in range(n_read)]
 
-    def elaborate(self, platform):
-        m = Module()
-        # The values live in a multi-port memory (an array in the generated Verilog: reads are
-        # indexed loads, which simulate much faster than 64-way multiplexers; a synthesiser maps
-        # it to flip-flops).  A memory has no reset, so a resettable valid bit per register makes
-        # a register read as 0 until its first write after reset.  Priority is resolved first,
-        # so at most one port writes any register in a cycle.
-        m.submodules.regs = regs = Memory(shape=unsigned(self.width), depth=self.nregs, init=[])
-        valid = Signal(self.nregs, name="written")
+    def _resolve_priority(self, m):
+        """Per write port: its write survives (no higher-priority port writes the same register)."""
         en = []
         for p in range(self.n_write):
             e = Signal(name=f"we{p}")
             beaten = [self.wr_en[q] & (self.wr_addr[q] == self.wr_addr[p]) for q in range(p + 1, self.n_write)]
-            m.d.comb += e.eq(self.wr_en[p] & ~Cat(*beaten).any() if beaten else self.wr_en[p])
-            wp = regs.write_port()
-            m.d.comb += [wp.en.eq(e), wp.addr.eq(self.wr_addr[p]), wp.data.eq(self.wr_data[p])]
-            with m.If(e):
-                m.d.sync += valid.bit_select(self.wr_addr[p], 1).eq(1)
+            m.d.comb += e.eq(self.wr_en[p] & ~_any(beaten) if beaten else self.wr_en[p])
             en.append(e)
+        return en
 
-        def read(addr, name):
-            rp = regs.read_port(domain="comb")
-            cur = Signal(self.width, name=name)
-            m.d.comb += [rp.addr.eq(addr), cur.eq(Mux(valid.bit_select(addr, 1), rp.data, 0))]
-            return cur
+    def _lvt(self, m, en):
+        """The live-value table: ``lvt[r]`` = the write port that wrote register r last."""
+        code_bits = self.n_write.bit_length()          # codes 0..n_write (n_write: never written)
+        lvt = [Signal(code_bits, name=f"lvt{r}", init=self.n_write) for r in range(self.nregs)]
+        for p in range(self.n_write):
+            for r in range(self.nregs):
+                with m.If(en[p] & (self.wr_addr[p] == r)):
+                    m.d.sync += lvt[r].eq(p)
+        return lvt
 
+    def elaborate(self, platform):
+        m = Module()
+        en = self._resolve_priority(m)
+        lvt = self._lvt(m, en)
+        addrs = list(self.rd_addr)
+        last = self.n_read - 1
+        shared = Signal.like(self.rd_addr[last], name="rd_addr_shared")
+        m.d.comb += shared.eq(Mux(self.dbg_en, self.dbg_addr, self.rd_addr[last]))
+        addrs[last] = shared
+        # bank outputs: bank_out[p][k]
+        bank_out = [[None] * self.n_read for _ in range(self.n_write)]
+        for p in range(self.n_write):
+            mem = Memory(shape=unsigned(self.width), depth=self.nregs, init=[])
+            m.submodules[f"bank{p}"] = mem
+            wp = mem.write_port()
+            m.d.comb += [wp.en.eq(en[p]), wp.addr.eq(self.wr_addr[p]), wp.data.eq(self.wr_data[p])]
+            for k in range(self.n_read):
+                rp = mem.read_port(domain="comb")
+                m.d.comb += rp.addr.eq(addrs[k])
+                bank_out[p][k] = rp.data
         for k in range(self.n_read):
-            addr = self.rd_addr[k]
-            value = read(addr, f"rd{k}_reg")
-            for p in range(self.n_write):
-                value = Mux(en[p] & (self.wr_addr[p] == addr), self.wr_data[p], value)
+            live = Signal(self.n_write.bit_length(), name=f"rd{k}_live")
+            m.d.comb += live.eq(_select(lvt, addrs[k]))
+            stored = Signal(self.width, name=f"rd{k}_reg")
+            m.d.comb += stored.eq(_one_hot_or([(live == p, bank_out[p][k]) for p in range(self.n_write)]))
+            # write-through: at most one surviving write targets the register (priority resolved)
+            hits = [(en[p] & (self.wr_addr[p] == addrs[k]), self.wr_data[p]) for p in range(self.n_write)]
+            nohit = ~_any([h for h, _ in hits])
+            value = Signal(self.width, name=f"rd{k}_value")
+            m.d.comb += value.eq(_one_hot_or(hits + [(nohit, stored)]))
             m.d.comb += self.rd_data[k].eq(value)
-        m.d.comb += self.dbg_data.eq(read(self.dbg_addr, "dbg_reg"))
+        m.d.comb += self.dbg_data.eq(self.rd_data[last])
         return m
+
+
+def _any(terms):
+    out = terms[0]
+    for t in terms[1:]:
+        out = out | t
+    return out
+
+
+def _one_hot_or(cases):
+    """OR of ``value & sel``: the selected value when at most one ``sel`` is high (0 if none)."""
+    return _any([Mux(sel, value, 0) for sel, value in cases])
+
+
+def _select(values, index):
+    """``values[index]`` as a balanced multiplexer tree (``index`` in range)."""
+    level = list(values)
+    bit = 0
+    while len(level) > 1:
+        level = [Mux(index[bit], level[i + 1], level[i]) if i + 1 < len(level) else level[i]
+                 for i in range(0, len(level), 2)]
+        bit += 1
+    return level[0]
