@@ -121,10 +121,16 @@ class FPConvert(wiring.Component):
             m.d.comb += [sig1.eq(Cat(Const(0, sw - p), a.sig) if sw > p else a.sig), exp1.eq(a.exp),
                          sign1.eq(a.sign), nan1.eq(a.nan | a.inf)]
 
+        # FTOI: distance to the binary point (before the cut: the alignment shift follows it)
+        amount = Signal(range(sw + 34))
+        dist = Signal(es)
+        m.d.comb += dist.eq(31 - exp1)
+        m.d.comb += amount.eq(Mux(dist < 0, 0, Mux(dist > sw + 32, sw + 32, dist[:len(amount)])))
+
         pipe = Pipeline(m, "FPConvert", self.latency, self.CUTS)
         live = pipe.carry("unpack", {"v": self.i_valid, "rm": self.i_rm, "ftz": self.i_ftz, "op": op,
                                      "sp": special, "spb": sp_bits, "spf": sp_flags, "sig": sig1, "exp": exp1,
-                                     "sg": sign1, "nan": nan1})
+                                     "sg": sign1, "inv": nan1 | (exp1 > 31), "amount": amount})
 
         # ---- normalise; FTOI alignment (fixed point, sw fraction bits)
         sig1, exp1 = live.pop("sig"), live.pop("exp")
@@ -134,14 +140,7 @@ class FPConvert(wiring.Component):
         exp1 = pipe.delay(exp1, st, "exp")
         sig1 = pipe.delay(sig1, st, "sig")
         nexp = (exp1, lz)        # exponent after the normalising shift: exp1 - lz
-        big = Signal()
-        m.d.comb += big.eq(exp1 > 31)
-        amount = Signal(range(sw + 34))
-        dist = Signal(es)
-        m.d.comb += dist.eq(31 - exp1)
-        m.d.comb += amount.eq(Mux(dist < 0, 0, Mux(dist > sw + 32, sw + 32, dist[:len(amount)])))
-        fixed, lost = shift_right_sticky(m, Cat(Const(0, 32), sig1), amount, "fix")
-        live["inv"] = live.pop("nan") | big
+        fixed, lost = shift_right_sticky(m, Cat(Const(0, 32), sig1), live.pop("amount"), "fix")
 
         # ---- FTOI: increment (its own branch through cut "norm")
         st = pipe.stage

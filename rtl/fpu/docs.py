@@ -11,13 +11,28 @@ from pathlib import Path
 from .. import isa
 
 UNITS = (
-    ("fadd", "FPAdd", "rtl/fpu/add.py", "add, sub", 4, 4),
-    ("fmul", "FPMul", "rtl/fpu/mul.py", "mul", 4, 4),
-    ("fdiv", "FPDivSqrt", "rtl/fpu/divsqrt.py", "div, sqrt", 16, 30),
-    ("fcvt", "FPConvert", "rtl/fpu/convert.py", "ftoi, itof, ftod, dtof", 3, 3),
-    ("fcmp", "FPCompare", "rtl/fpu/compare.py", "ceq, clt, cle, ceqs, cltq, cleq, min, max", 2, 2),
-    ("fsgn", "FPSign", "rtl/fpu/sign.py", "abs, neg, cpsgn, mov", None, None),
+    ("fadd", "FPAdd", "rtl/fpu/add.py", "add, sub"),
+    ("fmul", "FPMul", "rtl/fpu/mul.py", "mul"),
+    ("fdiv", "FPDivSqrt", "rtl/fpu/divsqrt.py", "div, sqrt"),
+    ("fcvt", "FPConvert", "rtl/fpu/convert.py", "ftoi, itof, ftod, dtof"),
+    ("fcmp", "FPCompare", "rtl/fpu/compare.py", "ceq, clt, cle, ceqs, cltq, cleq, min, max"),
+    ("fsgn", "FPSign", "rtl/fpu/sign.py", "abs, neg, cpsgn, mov"),
 )
+
+
+def deepest(name, fmt):
+    """The largest latency that still places every register at a cut point (beyond it a unit only
+    adds delay registers); None for the units without cut points."""
+    from .add import FPAdd
+    from .convert import FPConvert
+    from .divsqrt import DIGITS, ROUND_CUTS
+    from .mul import FPMul
+    cuts = {"fadd": FPAdd.CUTS, "fmul": FPMul.CUTS, "fcvt": FPConvert.CUTS}
+    if name in cuts:
+        return 2 + len(cuts[name])
+    if name == "fdiv":       # one radix-4 digit per cycle, every rounding cut
+        return 3 + DIGITS[fmt] + len(ROUND_CUTS)
+    return None
 
 BEGIN = "<!-- latency-table -->"
 END = "<!-- /latency-table -->"
@@ -25,10 +40,11 @@ END = "<!-- /latency-table -->"
 
 def latency_table():
     rows = ["| unit (`rtl.isa`) | class | operations | latency binary32 | latency binary64 | "
-            "issue interval binary32 | issue interval binary64 | bound (issue 3) |",
+            "issue interval binary32 | issue interval binary64 | deepest (all cut points) |",
             "|---|---|---|---|---|---|---|---|"]
-    for name, cls, _path, ops, b32, b64 in UNITS:
-        bound = "-" if b32 is None else (f"<= {b32}" if b32 == b64 else f"<= {b32} / <= {b64}")
+    for name, cls, _path, ops in UNITS:
+        b32, b64 = deepest(name, "binary32"), deepest(name, "binary64")
+        bound = "-" if b32 is None else (f"{b32}" if b32 == b64 else f"{b32} / {b64}")
         rows.append(f"| {name} | `{cls}` | {ops} | {isa.latency(name, 'binary32')} | "
                     f"{isa.latency(name, 'binary64')} | {isa.issue_interval(name, 'binary32')} | "
                     f"{isa.issue_interval(name, 'binary64')} | {bound} |")

@@ -26,7 +26,7 @@ class FPMul(wiring.Component):
 
     UNIT = "fmul"
     # cut points, in the order they get a register as the latency grows
-    CUTS = ("unpack", "mul", "norm", "round", "pack", "lz")
+    CUTS = ("unpack", "mul", "norm", "round", "lz", "pack")
 
     def __init__(self, fmt):
         self.fmt = check_format("FPMul", fmt, self)
