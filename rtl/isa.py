@@ -23,7 +23,8 @@ __all__ = [
     "Field", "FIELDS", "WORD_BITS", "HEX_DIGITS", "OpInfo", "OPS", "MNEMONICS",
     "WritePort", "Unit", "UNITS", "latency", "issue_interval",
     "NUM_FREGS", "NUM_AREGS", "CALL_DEPTH", "LOOP_DEPTH", "BRANCH_PENALTY", "PIPELINE_FILL",
-    "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "HOST_REGION", "MAGIC",
+    "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "CSRField", "CSRInfo", "CSR_MAP", "csr_field",
+    "csr_markdown", "HOST_REGION", "MAGIC",
     "encode", "decode", "NOP_WORD", "amaranth_layout", "markdown_tables",
 ]
 
@@ -435,18 +436,121 @@ def issue_interval(unit: str, fmt: str = "binary32") -> int:
 # --------------------------------------------------------------------------------------------
 
 class CSR(enum.IntEnum):
-    """Control/status registers, 32-bit, at host word addresses 0x00000 + index."""
-    ID = 0           # R: MAGIC | format width
-    CTRL = 1         # W: bit0 START, bit1 ABORT, bit2 CLEAR (flags, sticky errors); reads 0
-    STATUS = 2       # R: bit0 busy, bit1 done, bits 7:4 halt reason, bit8 START_IGNORED,
-                     #    bit9 UCODE_WRITE_IGNORED (both sticky until CLEAR)
-    CYCLES = 3       # R: cycle counter of the last/current run (32 bits)
-    FLAGS = 4        # R: accumulated IEEE flags (Flag bits); cleared by START and CLEAR
-    MODE = 5         # RW: bits 1:0 dynamic rounding mode, bit 2 fast mode (flush subnormals)
-    START_PC = 6     # RW: microcode address of the first microinstruction
-    CYCLE_LIMIT = 7  # RW: halt with CYCLE_LIMIT when the cycle counter reaches it (0 = no limit)
-    HALT_PC = 8      # R: address of the microinstruction that halted (or would have issued)
-    CONFIG = 9       # R: bits 4:0 log2 ucode depth, 12:8 log2 dmem depth, 23:16 WORD_BITS/8 rounded up
+    """Control/status registers, 32-bit, at host word addresses 0x00000 + index (their fields,
+    access, reset values and meaning: :data:`CSR_MAP`)."""
+    ID = 0
+    CTRL = 1
+    STATUS = 2
+    CYCLES = 3
+    FLAGS = 4
+    MODE = 5
+    START_PC = 6
+    CYCLE_LIMIT = 7
+    HALT_PC = 8
+    CONFIG = 9
+
+
+@dataclass(frozen=True)
+class CSRField:
+    name: str
+    lsb: int
+    width: int
+    doc: str
+
+    @property
+    def mask(self):
+        return ((1 << self.width) - 1) << self.lsb
+
+    def get(self, value):
+        """This field of a register value."""
+        return (value >> self.lsb) & ((1 << self.width) - 1)
+
+    def put(self, value=1):
+        """A register value with ``value`` in this field (0 elsewhere)."""
+        if not 0 <= value < (1 << self.width):
+            raise ValueError(f"CSR field {self.name} value {value} does not fit in {self.width} bits")
+        return value << self.lsb
+
+
+@dataclass(frozen=True)
+class CSRInfo:
+    csr: CSR
+    access: str               # "R" (read only), "W" (write-only action bits; reads 0), "RW"
+    reset: int | None         # value after reset; None: a build constant (see doc)
+    fields: tuple
+    doc: str
+
+    @property
+    def width(self):
+        return max(f.lsb + f.width for f in self.fields)
+
+    def field(self, name):
+        for f in self.fields:
+            if f.name == name:
+                return f
+        raise KeyError(f"CSR {self.csr.name} has no field {name!r}")
+
+
+def _f(name, lsb, width, doc):
+    return CSRField(name, lsb, width, doc)
+
+
+# The one definition of the CSRs: the RTL decode (rtl/core.py), the host-side code (microasm.engines),
+# the cocotb tests and the CSR tables of docs/core.md (``python -m rtl.isa --csr-markdown``) derive from it.
+CSR_MAP = {c.csr: c for c in (
+    CSRInfo(CSR.ID, "R", None, (_f("width", 0, 8, "format width in bits (32 or 64)"),
+                                _f("magic", 8, 24, f"`0x{MAGIC >> 8:06X}` (\"RAP\")")),
+            f"identification: `0x{MAGIC:08X}` plus the format width"),
+    CSRInfo(CSR.CTRL, "W", 0, (_f("start", 0, 1, "START: while idle, clear FLAGS, CYCLES and done, load "
+                                                 "START_PC and run; while busy ignored (sets START_IGNORED)"),
+                               _f("abort", 1, 1, "ABORT: while running, halt at the next cycle (reason ABORT)"),
+                               _f("clear", 2, 1, "CLEAR: clear FLAGS, START_IGNORED and UCODE_WRITE_IGNORED")),
+            "control: action bits, act in the cycle of the write; reads 0"),
+    CSRInfo(CSR.STATUS, "R", 0, (_f("busy", 0, 1, "running or draining"),
+                                 _f("done", 1, 1, "the run since the last START has ended"),
+                                 _f("halt_reason", 4, 4, "`HaltReason` of the last run (NONE while running)"),
+                                 _f("start_ignored", 8, 1, "sticky: a START arrived while busy"),
+                                 _f("ucode_write_ignored", 9, 1, "sticky: a microcode write arrived while busy")),
+            "status"),
+    CSRInfo(CSR.CYCLES, "R", 0, (_f("cycles", 0, 32, "cycles of the current or last run"),), "cycle counter"),
+    CSRInfo(CSR.FLAGS, "R", 0, (_f("flags", 0, 5, "accumulated IEEE flags (`Flag`: NX 1, UF 2, OF 4, DZ 8, "
+                                                  "NV 16); cleared by START and CLEAR"),),
+            "IEEE exception flags"),
+    CSRInfo(CSR.MODE, "RW", 0, (_f("rounding", 0, 2, "dynamic rounding mode (`RoundingMode`: RNE, RTZ, RDN, RUP)"),
+                                _f("fast", 2, 1, "fast mode: subnormal inputs and results flush to zero")),
+            "arithmetic mode; takes effect for the next instruction issued"),
+    CSRInfo(CSR.START_PC, "RW", 0, (_f("pc", 0, 16, "microcode address of the first instruction"),),
+            "start address; used at the next START"),
+    CSRInfo(CSR.CYCLE_LIMIT, "RW", 0, (_f("limit", 0, 32, "halt (CYCLE_LIMIT) when the counter reaches it; "
+                                                          "0: no limit"),),
+            "cycle limit; takes effect immediately"),
+    CSRInfo(CSR.HALT_PC, "R", 0, (_f("pc", 0, 17, "address of the instruction that halted (or would have "
+                                                  "issued)"),),
+            "halt address"),
+    CSRInfo(CSR.CONFIG, "R", None, (_f("log2_ucode_depth", 0, 5, "log2 of the microcode depth"),
+                                    _f("log2_dmem_depth", 8, 5, "log2 of the data-memory depth"),
+                                    _f("word_bytes", 16, 8, "microinstruction bytes: ceil(WORD_BITS / 8)")),
+            "build configuration"),
+)}
+
+
+def csr_field(csr, name) -> CSRField:
+    """The field ``name`` of CSR ``csr`` (a :class:`CSR` or its name)."""
+    return CSR_MAP[CSR[csr] if isinstance(csr, str) else CSR(csr)].field(name)
+
+
+def csr_markdown() -> str:
+    """The CSR tables of docs/core.md (between its ``csr-table`` markers)."""
+    out = ["| index | name | access | reset | meaning |", "|---|---|---|---|---|"]
+    for c in CSR_MAP.values():
+        reset = "build constant" if c.reset is None else f"0x{c.reset:X}"
+        out.append(f"| {c.csr.value} | {c.csr.name} | {c.access} | {reset} | {c.doc} |")
+    out += ["", "| register | field | bits | meaning |", "|---|---|---|---|"]
+    for c in CSR_MAP.values():
+        for f in c.fields:
+            bits = f"{f.lsb}" if f.width == 1 else f"{f.lsb + f.width - 1}:{f.lsb}"
+            out.append(f"| {c.csr.name} | `{f.name}` | {bits} | {f.doc} |")
+    return "\n".join(out) + "\n"
 
 
 HOST_REGION = {
@@ -508,6 +612,8 @@ if __name__ == "__main__":
     import sys
     if sys.argv[1:] == ["--markdown"]:
         sys.stdout.write(markdown_tables())
+    elif sys.argv[1:] == ["--csr-markdown"]:
+        sys.stdout.write(csr_markdown())
     else:
-        print("usage: python -m rtl.isa --markdown", file=sys.stderr)
+        print("usage: python -m rtl.isa --markdown | --csr-markdown", file=sys.stderr)
         sys.exit(2)
