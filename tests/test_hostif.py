@@ -20,8 +20,17 @@ ROOT = Path(__file__).resolve().parent.parent
 UCODE_DEPTH = 256
 DMEM_DEPTH = 256
 
-PROGRAM = """
-.format binary32
+def _program():
+    """Loads, an add and two multiplies (one overflowing), stores; the NOP padding follows the
+    latencies of rtl/isa.py so that every operand is read after its producer's result is visible."""
+    from rtl import isa
+    la, lm, ll = isa.latency("fadd"), isa.latency("fmul"), isa.latency("load")
+    # issue cycles: add f5 at 5, mul f6 at 6, ld f7 at 7, add f8 | mul f9 at t = 8 + p1,
+    # st f6 at t + 2, st f8 at t + 3 + p2, st f9 at t + 4 + p2
+    p1 = max(0, la - 3, lm - 4, ll - 1)
+    p2 = max(0, la - 3, lm - 4)
+    pad1, pad2 = "        nop\n" * p1, "        nop\n" * p2
+    return (""".format binary32
 .data
 x:    .float 1.5, -2.25, 3.0, 0.1
 y:    .space 4
@@ -35,14 +44,13 @@ start:  ldi ar1, x
         ld f4, [ar1]+  | add f5, f1, f2
         mul f6, f1, f3
         ld f7, [big]
-        nop
-        add f8, f5, f4 | mul f9, f7, f7
+""" + pad1 + """        add f8, f5, f4 | mul f9, f7, f7
         st f5, [y]
         st f6, [y + 1]
-        nop
-        st f8, [y + 2] | ldi ar2, 5
+""" + pad2 + """        st f8, [y + 2] | ldi ar2, 5
         st f9, [y + 3] | halt
-"""
+""")
+
 
 LONG = """
 .format binary32
@@ -209,7 +217,7 @@ async def hostif_run_program(dut):
     from golden import iss
     bus = await _setup(dut)
     isa = _isa()
-    image = _assemble(PROGRAM)
+    image = _assemble(_program())
     ref = iss.run(image)
     await bus.load(image)
     await bus.csr_write(isa.CSR.MODE, 0)
