@@ -83,7 +83,7 @@ def test_unit_rejects_latency_below_two(monkeypatch, cls):
         cls("binary32")
 
 
-@pytest.mark.parametrize("fmt,lat", [("binary32", 17), ("binary32", 18), ("binary64", 33)])
+@pytest.mark.parametrize("fmt,lat", [("binary32", 13), ("binary32", 18), ("binary64", 20), ("binary64", 33)])
 def test_divsqrt_places_round_registers_from_latency(monkeypatch, fmt, lat):
     """Cycles the latency leaves after the recurrence become registers inside the rounding."""
     spec = isa.UNITS["fdiv"]
