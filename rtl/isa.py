@@ -357,15 +357,15 @@ def _both(n):
 
 
 UNITS = {
-    "fadd": Unit("fadd", WritePort.A, True, _both(7), _both(1), "IEEE add/subtract"),
+    "fadd": Unit("fadd", WritePort.A, True, _both(4), _both(1), "IEEE add/subtract"),
     "fcmp": Unit("fcmp", WritePort.A, True, _both(2), _both(1),
                  "compare (writes the FP condition, no register) and min/max"),
     "fsgn": Unit("fsgn", WritePort.A, True, _both(1), _both(1), "abs, neg, copysign, move"),
-    "fcvt": Unit("fcvt", WritePort.A, True, _both(5), _both(1), "int32/float and format conversions"),
-    "fmul": Unit("fmul", WritePort.M, True, _both(8), _both(1), "IEEE multiply"),
-    "fdiv": Unit("fdiv", WritePort.D, False, {"binary32": 19, "binary64": 20},
-                 {"binary32": 19, "binary64": 20}, "divide and square root, radix-4 digit recurrence"),
-    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 54}, _both(1),
+    "fcvt": Unit("fcvt", WritePort.A, True, _both(3), _both(1), "int32/float and format conversions"),
+    "fmul": Unit("fmul", WritePort.M, True, _both(4), _both(1), "IEEE multiply"),
+    "fdiv": Unit("fdiv", WritePort.D, False, {"binary32": 16, "binary64": 17},
+                 {"binary32": 16, "binary64": 17}, "divide and square root, radix-4 digit recurrence"),
+    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 31, "binary64": 53}, _both(1),
                    "circular CORDIC: sin, cos, sincos, atan2"),
     "load": Unit("load", WritePort.L, True, _both(2), _both(1), "data memory to register"),
     "store": Unit("store", None, True, _both(1), _both(1), "register to data memory"),

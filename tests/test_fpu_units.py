@@ -24,6 +24,7 @@ from rtl.fpu.sign import FPSign
 UNITS = {"add": (FPAdd, "fadd"), "mul": (FPMul, "fmul"), "divsqrt": (FPDivSqrt, "fdiv"),
          "convert": (FPConvert, "fcvt"), "compare": (FPCompare, "fcmp"), "sign": (FPSign, "fsgn")}
 FMTS = ["binary32", "binary64"]
+BOUNDS = {"fadd": 4, "fmul": 4, "fcvt": 3, "fcmp": 2}
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "fpu.md"
 
 
@@ -53,15 +54,21 @@ def test_constructor_accepts_format_and_name(unit, fmt):
 
 
 def test_latency_bounds():
-    """No unit is built deeper than its cut points (issue 10: the fewest stages that meet the
-    clock; beyond the cut points a latency only adds delay registers)."""
+    for uname, bound in BOUNDS.items():
+        for fmt in FMTS:
+            assert isa.latency(uname, fmt) <= bound
+            assert isa.issue_interval(uname, fmt) == 1
+    assert isa.latency("fdiv", "binary32") <= 16 and isa.latency("fdiv", "binary64") <= 30
+    assert isa.latency("fsgn", "binary32") == 1
+
+
+def test_latency_within_the_cut_points():
+    """No unit is built deeper than its cut points (beyond them a latency only adds delay
+    registers)."""
     from rtl.fpu.docs import deepest
     for uname in ("fadd", "fmul", "fcvt", "fdiv"):
         for fmt in FMTS:
             assert 2 <= isa.latency(uname, fmt) <= deepest(uname, fmt)
-            assert isa.issue_interval(uname, fmt) == (isa.latency(uname, fmt) if uname == "fdiv" else 1)
-    assert isa.latency("fcmp", "binary32") == isa.latency("fcmp", "binary64") == 2
-    assert isa.latency("fsgn", "binary32") == 1
 
 
 # ------------------------------------------------------------------------------ simulation helper

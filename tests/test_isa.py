@@ -64,12 +64,13 @@ def test_every_op_has_a_unit_and_latency():
 
 
 def test_latency_bounds_of_the_issues():
-    # issue 4: CORDIC <= 32 / 60; issue 3: div/sqrt binary64 <= 30, compare <= 2.  Issue 10 replaced
-    # issue 3's add/mul/convert/div32 bounds by "the fewest stages that meet the ECP5 clock"
-    # (docs/fpga.md); tests/test_fpu_units.py::test_latency_bounds keeps them within the cut points.
+    # issue 3: add <= 4, mul <= 4, convert <= 3, compare <= 2, div/sqrt <= 16 / 30; issue 4: CORDIC <= 32 / 60
     for fmt in isa.FORMATS:
+        assert isa.latency("fadd", fmt) <= 4
+        assert isa.latency("fmul", fmt) <= 4
+        assert isa.latency("fcvt", fmt) <= 3
         assert isa.latency("fcmp", fmt) <= 2
-    assert isa.latency("fdiv", "binary64") <= 30
+    assert isa.latency("fdiv", "binary32") <= 16 and isa.latency("fdiv", "binary64") <= 30
     assert isa.latency("cordic", "binary32") <= 32 and isa.latency("cordic", "binary64") <= 60
     for unit in ("fadd", "fmul", "fcvt", "fcmp", "cordic"):
         assert isa.UNITS[unit].pipelined and isa.issue_interval(unit) == 1
