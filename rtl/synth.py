@@ -26,7 +26,7 @@ from . import isa
 
 __all__ = ["DEVICES", "PACKAGES", "SPEEDS", "TOOLS", "FlowError", "Device", "Result", "targets",
            "build_target", "wrap", "parse_stat", "parse_report", "memory_lines", "register_name",
-           "run", "format_table", "verilog_registers", "missing_tools", "lut_cells"]
+           "run", "format_table", "verilog_registers", "with_latency", "missing_tools", "lut_cells"]
 
 
 class FlowError(Exception):
@@ -71,17 +71,46 @@ def targets():
     return (*UNIT_CLASSES, "core")
 
 
-def build_target(target, fmt):
-    """The Amaranth component for ``target`` in format ``fmt`` (a format name)."""
+def build_target(target, fmt, latency=None):
+    """The Amaranth component for ``target`` in format ``fmt`` (a format name).  ``latency``
+    builds a unit at another latency than rtl/isa.py's (the issue interval of a non-pipelined unit
+    follows it): the ISA entry is replaced while the unit is built and elaborated, by
+    :func:`with_latency`."""
     import importlib
 
     from .core import RAP, UNIT_CLASSES
     if target == "core":
+        if latency is not None:
+            raise FlowError("--latency applies to one unit, not to the core")
         return RAP(fmt)
     if target not in UNIT_CLASSES:
         raise FlowError(f"unknown unit {target!r} (choose from {', '.join(targets())})")
     mod, cls = UNIT_CLASSES[target]
-    return getattr(importlib.import_module(mod), cls)(fmt)
+    try:
+        return getattr(importlib.import_module(mod), cls)(fmt)
+    except ValueError as exc:
+        raise FlowError(str(exc).splitlines()[0]) from None
+
+
+class with_latency:
+    """Context manager: ``isa.UNITS[unit]`` with ``latency`` in format ``fmt`` (None: unchanged)."""
+
+    def __init__(self, unit, fmt, latency):
+        self.unit, self.fmt, self.latency = unit, fmt, latency
+
+    def __enter__(self):
+        import dataclasses
+        self.saved = isa.UNITS.get(self.unit)
+        if self.latency is not None and self.saved is not None:
+            u = self.saved
+            iv = u.interval if u.pipelined else {**u.interval, self.fmt: self.latency}
+            isa.UNITS[self.unit] = dataclasses.replace(u, latency={**u.latency, self.fmt: self.latency}, interval=iv)
+        return self
+
+    def __exit__(self, *exc):
+        if self.saved is not None:
+            isa.UNITS[self.unit] = self.saved
+        return False
 
 
 def wrap(dut, name):
@@ -232,6 +261,7 @@ class Result:
     nextpnr_utilisation: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)    # yosys / nextpnr wall-clock seconds
     command: str = ""
+    latency: int | None = None                     # the unit's latency in this build
 
     def as_dict(self):
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -268,8 +298,9 @@ def lut_cells(cells):
 
 
 def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed=8, freq=100.0,
-        build_dir=None, seed=1, nice=True, synth_options=""):
-    """Synthesise, place and route ``target``; return a :class:`Result`."""
+        build_dir=None, seed=1, nice=True, synth_options="", latency=None):
+    """Synthesise, place and route ``target`` (at ``latency``, default rtl/isa.py's); return a
+    :class:`Result`."""
     from amaranth.back import verilog
     if fmt not in isa.FORMATS:
         raise FlowError(f"unknown format {fmt!r} (choose from {', '.join(isa.FORMATS)})")
@@ -286,9 +317,10 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     build = Path(build_dir or Path("sim_out") / "synth" / f"{target}-{fmt}-{device}")
     build.mkdir(parents=True, exist_ok=True)
 
-    top = wrap(build_target(target, fmt), target)
-    chain = top.chain_width
-    vtext = verilog.convert(top, name="top", emit_src=False)
+    with with_latency(target, fmt, latency):
+        top = wrap(build_target(target, fmt, latency), target)
+        chain = top.chain_width
+        vtext = verilog.convert(top, name="top", emit_src=False)
     (build / "top.v").write_text(vtext)
     script = (f"read_verilog top.v\nsynth_ecp5 -top top {synth_options} -json top.json\n"
               f"tee -q -o stat.json stat -json\n")
@@ -312,18 +344,22 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
                   nextpnr_utilisation=rep["utilisation"],
                   seconds={"yosys": round(t_yosys, 1), "nextpnr": round(t_pnr, 1)},
                   command=f"microasm synth --unit {target} --format {fmt} --device {device} "
-                          f"--package {package} --speed {speed} --freq {freq:g}")
+                          f"--package {package} --speed {speed} --freq {freq:g}"
+                          + (f" --latency {latency}" if latency is not None else ""),
+                  latency=latency if latency is not None else (isa.latency(target, fmt) if target in isa.UNITS
+                                                               else None))
 
 
 def format_table(results):
     """A Markdown table of :class:`Result` rows, then each row's critical path and memory lines."""
     cols = [c for _, c in CELL_COLUMNS]
-    head = ["unit", "format", *cols, "LUT cells", "% device", "Fmax MHz", "yosys s", "nextpnr s"]
+    head = ["unit", "format", "latency", *cols, "LUT cells", "% device", "Fmax MHz", "yosys s", "nextpnr s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     notes = []
     for r in results:
         fmax = f"{r.fmax:.1f}" if r.fmax is not None else "-"
-        lines.append("| " + " | ".join([r.target, r.fmt, *(str(r.cells[c]) for c in cols), str(r.lut_cells),
+        lines.append("| " + " | ".join([r.target, r.fmt, str(r.latency if r.latency is not None else "-"),
+                                         *(str(r.cells[c]) for c in cols), str(r.lut_cells),
                                          f"{r.utilisation_pct:.2f} ({r.device})", fmax,
                                          f"{r.seconds.get('yosys', 0):.0f}",
                                          f"{r.seconds.get('nextpnr', 0):.0f}"]) + " |")

@@ -78,7 +78,7 @@ def test_format_table_names_the_path():
     rep = synth.parse_report((DATA / "fcmp_report.json").read_text())
     rep["path"].update(start="input shift register -> fcmp.x", end="fcmp.o_result")
     r = synth.Result("fcmp", "binary32", "LFE5U-85F", "CABGA381", 8, 100.0, cells, synth.lut_cells(cells),
-                     1.0, rep["fmax"], rep["path"], ["using FF mapping for memory x"])
+                     1.0, rep["fmax"], rep["path"], ["using FF mapping for memory x"], latency=2)
     text = synth.format_table([r])
     assert f"{rep['fmax']:.1f}" in text and "critical path input shift register -> fcmp.x -> fcmp.o_result" in text
     assert "yosys: using FF mapping for memory x" in text
@@ -92,6 +92,7 @@ def test_format_table_names_the_path():
     (["--freq", "0"], "--freq must be from 1 to 500 MHz"),
     (["--freq", "fast"], "not a number"),
     (["--format", "binary16"], "invalid choice"),
+    (["--unit", "core", "--latency", "5"], "--latency needs a unit (not the core)"),
 ])
 def test_cli_misuse_is_one_line_and_status_2(argv, message, capsys):
     assert main(["synth", *argv]) == 2
@@ -121,3 +122,18 @@ def test_flow_on_fpsign(tmp_path, capsys):
     assert out["lut_cells"] == synth.lut_cells(out["cells"])
     assert out["utilisation_pct"] == pytest.approx(100 * out["lut_cells"] / synth.DEVICES["LFE5U-85F"].lut_cells,
                                                    abs=0.01)
+
+
+def test_with_latency_replaces_and_restores_the_isa_entry():
+    before = isa.UNITS["fadd"]
+    with synth.with_latency("fadd", "binary32", 9):
+        assert isa.latency("fadd", "binary32") == 9 and isa.latency("fadd", "binary64") == before.latency["binary64"]
+        unit = synth.build_target("fadd", "binary32", 9)
+        unit._MustUse__silence = True
+        assert unit.latency == 9
+    assert isa.UNITS["fadd"] is before
+    with synth.with_latency("fdiv", "binary32", 18):
+        assert isa.issue_interval("fdiv", "binary32") == 18
+    with pytest.raises(synth.FlowError, match="latency of at least 2, not 1"):
+        with synth.with_latency("fadd", "binary32", 1):
+            synth.build_target("fadd", "binary32", 1)
