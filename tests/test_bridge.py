@@ -14,7 +14,7 @@ from golden.iss import run as run_iss
 from microasm.assembler import assemble_file
 from microasm.serial_host import BridgeError, SerialBridge, reply_frame, request_frame, run_image
 from rtl import isa
-from rtl.bridge import Cmd, Status, BridgeProtocol, HostBridge, divisor_for
+from rtl.bridge import BridgeProtocol, Cmd, HostBridge, Status, divisor_for
 from rtl.core import RAP
 from rtl.isa import CSR
 
@@ -162,8 +162,7 @@ def test_examples_over_bridge_match_iss(name):
 @pytest.mark.slow
 def test_two_programs_one_session_reset_between():
     """The RESET command makes a second program on the same board start from the ISS's state."""
-    a, b = _image("norm3.uasm"), _image("matvec6.uasm")
-    a = assemble_file(EXAMPLES / "norm3.uasm", ucode_depth=b.ucode_depth, dmem_depth=b.dmem_depth)
+    a, b = (assemble_file(EXAMPLES / n, ucode_depth=64, dmem_depth=64) for n in ("norm3.uasm", "matvec6.uasm"))
     line = _line_for(a)
     bridge = SerialBridge(line, resync_seconds=0)
     run_image(bridge, a)
@@ -183,13 +182,25 @@ def test_bit_level_uart_pins():
     assert _raw(line, request_frame(0x55), 3) == reply_frame(Status.BAD_COMMAND)
 
 
+@pytest.fixture(scope="module")
+def line():
+    """One small byte-level bridge + core for the frame-level tests; each starts with RESET."""
+    return SimLine(ucode_depth=32, dmem_depth=128)
+
+
+@pytest.fixture
+def fresh(line):
+    assert _raw(line, request_frame(Cmd.RESET), 3) == reply_frame(Status.OK)
+    return line
+
+
 def _raw(line, frame, nbytes):
     line.write(frame)
     return line.read(nbytes)
 
 
-def test_bad_checksum_is_reported_and_does_not_write():
-    line = SimLine()
+def test_bad_checksum_is_reported_and_does_not_write(fresh):
+    line = fresh
     good = request_frame(Cmd.WRITE, CSR_BASE | CSR.START_PC, 0, 1, [5])
     bad = good[:-1] + bytes([(good[-1] + 1) & 0xFF])
     assert _raw(line, bad, 3) == reply_frame(Status.BAD_CHECKSUM)
@@ -199,16 +210,16 @@ def test_bad_checksum_is_reported_and_does_not_write():
     assert _raw(line, read, 7) == reply_frame(Status.OK, [5])
 
 
-def test_unknown_command_and_garbage():
-    line = SimLine()
+def test_unknown_command_and_garbage(fresh):
+    line = fresh
     assert _raw(line, b"\x00\x13\xff" + request_frame(0x7F), 3) == reply_frame(Status.BAD_COMMAND)
     assert _raw(line, request_frame(Cmd.NOP), 3) == reply_frame(Status.OK)
     with pytest.raises(BridgeError, match="BAD_COMMAND"):
         SerialBridge(line, resync_seconds=0).transact(0x7F)
 
 
-def test_truncated_frame_times_out_then_next_frame_works():
-    line = SimLine()
+def test_truncated_frame_times_out_then_next_frame_works(fresh):
+    line = fresh
     line.write(request_frame(Cmd.READ, CSR_BASE | CSR.ID, 0, 1)[:5])
     line.idle(TIMEOUT + 8)
     assert not line.outq
@@ -236,25 +247,25 @@ class _Corrupting:
         self.line.reset_input_buffer()
 
 
-@pytest.mark.parametrize("where", [0, 3, 9])   # the sync byte, the address, a data byte
-def test_driver_retries_a_corrupted_frame(where):
-    line = SimLine()
-    bridge = SerialBridge(_Corrupting(line, where), resync_seconds=0)
-    bridge.write_burst(CSR_BASE | CSR.START_PC, 1, [7, 9])       # START_PC, CYCLE_LIMIT
-    assert bridge.read_burst(CSR_BASE | CSR.START_PC, 1, 2) == [7, 9]
-    assert bridge.stats()["retries"] == 1
+def test_driver_retries_a_corrupted_frame(fresh):
+    for where in (0, 3, 9, 14):   # the sync byte, the address, a data byte, the last data word
+        bridge = SerialBridge(_Corrupting(fresh, where), resync_seconds=0)
+        bridge.write_burst(CSR_BASE | CSR.START_PC, 1, [7 + where, 9])       # START_PC, CYCLE_LIMIT
+        assert bridge.read_burst(CSR_BASE | CSR.START_PC, 1, 2) == [7 + where, 9]
+        assert bridge.stats()["retries"] == 1
 
 
-def test_wait_reports_done_and_budget():
-    img = _image("vecwalk.uasm")
-    line = _line_for(img)
-    bridge = SerialBridge(line, resync_seconds=0)
+def test_wait_reports_done_and_budget(fresh):
+    img = assemble_file(EXAMPLES / "vecwalk.uasm", ucode_depth=32, dmem_depth=128)
+    bridge = SerialBridge(fresh, resync_seconds=0)
     bridge.write_burst(isa.HOST_REGION["ucode"][0], 1, [(w >> (32 * k)) & 0xFFFFFFFF for w in img.ucode
                                                         for k in range(8)])
+    bridge.write_burst(isa.HOST_REGION["dmem"][0], 2, img.data)
     bridge.write(CSR_BASE | CSR.CTRL, isa.csr_field(CSR.CTRL, "start").put())
     assert bridge.run(10) == (False, 10)
     done, waited = bridge.run(100_000)
     assert done and 0 < waited < run_iss(img).cycles
+    assert bridge.read(CSR_BASE | CSR.CYCLES) == run_iss(img).cycles
 
 
 def test_divisor_checks():

@@ -27,6 +27,7 @@ LAYER_PREFIXES = (
     ("golden", GOLDEN),
     ("microasm.engines", SYSTEM),
     ("microasm.host", SYSTEM),
+    ("microasm.serial_host", SYSTEM),
     ("microasm.loop", SYSTEM),
     ("microasm.plant", SYSTEM),
     ("microasm.cli", SYSTEM),
