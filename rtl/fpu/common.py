@@ -305,6 +305,13 @@ def round_pack(m, fmt, sign, exp, sig, sticky, rm, ftz, name, pipe=None):
             "norm", sig=sig, sticky=sticky, amount=amount, base=base, big=big, below=below, edge=edge,
             sign=sign, rm=rm, ftz=ftz)
 
+    # only p+2 bits and a sticky bit matter from here on: the subnormal shift works on those
+    keep = p + 2
+    if w > keep:
+        sticky = sig[:w - keep].any() | sticky
+        sig = sig[w - keep:]
+        w = keep
+
     # rounding at the normal position, for the tininess test only
     r_n = sig[w - p - 1]
     s_n = sig[:w - p - 1].any() | sticky
