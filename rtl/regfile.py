@@ -32,7 +32,7 @@ addresses a cycle earlier (a longer pipeline), and its 512 x 36 geometry would w
 DP16KD on a 64-word bank.
 """
 
-from amaranth.hdl import Module, Mux, Signal, unsigned
+from amaranth.hdl import Const, Module, Mux, Signal, unsigned
 from amaranth.lib import wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -73,13 +73,14 @@ class RegFile(wiring.Component):
         return en
 
     def _lvt(self, m, en):
-        """The live-value table: ``lvt[r]`` = the write port that wrote register r last."""
+        """The live-value table: ``lvt[r]`` = the write port that wrote register r last.  At most
+        one port's write survives per register, so the new entry is an OR of one-hot terms."""
         code_bits = self.n_write.bit_length()          # codes 0..n_write (n_write: never written)
         lvt = [Signal(code_bits, name=f"lvt{r}", init=self.n_write) for r in range(self.nregs)]
-        for p in range(self.n_write):
-            for r in range(self.nregs):
-                with m.If(en[p] & (self.wr_addr[p] == r)):
-                    m.d.sync += lvt[r].eq(p)
+        for r in range(self.nregs):
+            hits = [en[p] & (self.wr_addr[p] == r) for p in range(self.n_write)]
+            with m.If(_any(hits)):
+                m.d.sync += lvt[r].eq(_one_hot_or([(h, p) for p, h in enumerate(hits)]))
         return lvt
 
     def elaborate(self, platform):
@@ -106,7 +107,10 @@ class RegFile(wiring.Component):
             live = Signal(self.n_write.bit_length(), name=f"rd{k}_live")
             m.d.comb += live.eq(_select(lvt, addrs[k]))
             stored = Signal(self.width, name=f"rd{k}_reg")
-            m.d.comb += stored.eq(_one_hot_or([(live == p, bank_out[p][k]) for p in range(self.n_write)]))
+            # a multiplexer tree on the LVT code; codes from n_write up ("never written") read 0
+            inputs = [bank_out[p][k] for p in range(self.n_write)]
+            inputs += [Const(0, self.width)] * ((1 << len(live)) - len(inputs))
+            m.d.comb += stored.eq(_select(inputs, live))
             # write-through: at most one surviving write targets the register (priority resolved)
             hits = [(en[p] & (self.wr_addr[p] == addrs[k]), self.wr_data[p]) for p in range(self.n_write)]
             nohit = ~_any([h for h, _ in hits])
