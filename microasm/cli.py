@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "microasm.kernels.cli",      # robots, compile, eval, report
     "microasm.cmd_rtl",          # export-verilog
     "microasm.cmd_synth",        # synth
+    "microasm.cmd_build",        # build
 )
 
 
