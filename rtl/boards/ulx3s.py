@@ -17,6 +17,7 @@ LED    meaning
 """
 
 from amaranth.hdl import Elaboratable, Module, ResetInserter, Signal
+from amaranth.lib import io
 
 from .. import isa
 from ..bridge import HostBridge
@@ -51,13 +52,18 @@ class ULX3STop(Elaboratable):
         m.submodules.rap = ResetInserter(br.core_rst)(rap)
         m.d.comb += [rap.bus_addr.eq(br.bus_addr), rap.bus_wdata.eq(br.bus_wdata), rap.bus_we.eq(br.bus_we),
                      rap.bus_re.eq(br.bus_re), br.bus_rdata.eq(rap.bus_rdata), br.done.eq(rap.done)]
-        uart = platform.request("uart", 0)
-        m.d.comb += [br.rx.eq(uart.rx.i), uart.tx.o.eq(br.tx)]
+        uart = platform.request("uart", 0, dir="-")
+        m.submodules.uart_rx = rx = io.Buffer("i", uart.rx)
+        m.submodules.uart_tx = tx = io.Buffer("o", uart.tx)
+        m.d.comb += [br.rx.eq(rx.i), tx.o.eq(br.tx)]
         self._leds(m, platform, br, rap)
         return m
 
     def _leds(self, m, platform, br, rap):
-        leds = [platform.request("led", k).o for k in range(4)]
+        leds = []
+        for k in range(4):
+            m.submodules[f"led{k}"] = buf = io.Buffer("o", platform.request("led", k, dir="-"))
+            leds.append(buf.o)
         started, error = Signal(), Signal()
         stretch = Signal(ACTIVITY_BITS)
         ctrl = isa.HOST_REGION["csr"][0] | isa.CSR.CTRL
