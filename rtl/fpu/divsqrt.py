@@ -118,6 +118,12 @@ class FPDivSqrt(wiring.Component):
         b = unpack(m, fmt, self.i_b, self.i_ftz, "b")
         ma, lza = normalise(m, a.sig, "na")
         mb, lzb = normalise(m, b.sig, "nb")
+        # 3D = 6 * normalised b, formed as (6 * b_sig) << lzb: the adder sits beside the
+        # leading-zero count instead of after the shift
+        b6 = Signal(p + 3)
+        m.d.comb += b6.eq(Cat(Const(0, 1), b.sig) + Cat(Const(0, 2), b.sig))
+        mb3 = Signal(p + 3)
+        m.d.comb += mb3.eq((b6 << lzb)[:p + 3])
         ea = Signal(es)
         eb = Signal(es)
         m.d.comb += [ea.eq(a.exp - lza), eb.eq(b.exp - lzb)]
@@ -181,7 +187,7 @@ class FPDivSqrt(wiring.Component):
                 Q.eq(0),
                 X.eq(x_init),
                 D.eq(Cat(Const(0, 1), mb)),
-                D3.eq(Cat(Const(0, 1), mb) + Cat(Const(0, 2), mb)),
+                D3.eq(mb3),
             ]
         with m.Elif(active):
             m.d.sync += cnt.eq(cnt + 1)
