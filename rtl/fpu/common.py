@@ -107,6 +107,14 @@ class Pipeline:
             out = tuple(values.values())
         return out[0] if len(out) == 1 else out
 
+    def has(self, name):
+        """Whether cut ``name`` gets a register (for a unit whose datapath differs with it); the
+        unit must then place it with :meth:`cut` or not at all."""
+        if name not in self.names:
+            raise KeyError(f"unknown cut {name!r}")
+        self._seen.add(name)
+        return name in self.enabled
+
     def carry(self, name, live):
         """:meth:`cut` for a dict of live values: returns a dict with the same keys."""
         if len(live) == 1:

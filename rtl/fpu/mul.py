@@ -5,8 +5,8 @@ points (:class:`rtl.fpu.common.Pipeline`; the first L-2 of :attr:`FPMul.CUTS` ge
 outputs are always registered):
 
 1. unpack and classify, product sign and exponent, special results     -- cut ``unpack``
-2. significand product ``a_sig * b_sig`` (a plain ``*`` so that yosys maps it to DSP blocks)
-                                                                        -- cut ``mul``
+2. significand product ``a_sig * b_sig`` (a plain ``*`` so that yosys maps it to DSP blocks; with
+   cut ``pp`` two partial products, registered, then their sum)        -- cut ``mul``
 3. leading-zero count (subnormal operands) -- cut ``lz`` -- normalising left shift -- cut ``norm``
 4. round and pack (cuts ``round``, ``pack``), result multiplexer        -> output registers
 """
@@ -26,7 +26,7 @@ class FPMul(wiring.Component):
 
     UNIT = "fmul"
     # cut points, in the order they get a register as the latency grows
-    CUTS = ("unpack", "mul", "norm", "round", "lz", "pack")
+    CUTS = ("unpack", "mul", "norm", "round", "lz", "pp", "pack")
 
     def __init__(self, fmt):
         self.fmt = check_format("FPMul", fmt, self)
@@ -65,9 +65,16 @@ class FPMul(wiring.Component):
                                      "spb": sp_bits, "spf": sp_flags, "e": e, "sgn": sign,
                                      "as": a.sig, "bs": b.sig})
 
-        # ---- significand product
+        # ---- significand product: one ``*``, or with cut ``pp`` two partial products (a x the low
+        # and the high half of b) registered before their sum
         prod = Signal(2 * p)
-        m.d.comb += prod.eq(live.pop("as") * live.pop("bs"))
+        sa, sb = live.pop("as"), live.pop("bs")
+        if pipe.has("pp"):
+            h = p // 2
+            live = pipe.carry("pp", {**live, "plo": sa * sb[:h], "phi": sa * sb[h:]})
+            m.d.comb += prod.eq((live.pop("phi") << h) + live.pop("plo"))
+        else:
+            m.d.comb += prod.eq(sa * sb)
         live = pipe.carry("mul", {**live, "prod": prod})
 
         # ---- normalise (the product's top bit has weight 2**(e+1) before the shift), round,
