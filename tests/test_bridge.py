@@ -160,6 +160,13 @@ def test_examples_over_bridge_match_iss(name):
 
 
 @pytest.mark.slow
+def test_binary64_over_bridge_matches_iss():
+    """Two 32-bit lanes per word: data bursts of stride 1, registers read lane by lane."""
+    img = assemble_file(EXAMPLES / "matvec6.uasm", fmt="binary64", ucode_depth=32, dmem_depth=64)
+    _same(run_image(SerialBridge(_line_for(img), resync_seconds=0), img), run_iss(img))
+
+
+@pytest.mark.slow
 def test_two_programs_one_session_reset_between():
     """The RESET command makes a second program on the same board start from the ISS's state."""
     a, b = (assemble_file(EXAMPLES / n, ucode_depth=64, dmem_depth=64) for n in ("norm3.uasm", "matvec6.uasm"))
