@@ -45,8 +45,10 @@ class State(enum.IntEnum):
 
 
 class _LoopEntry:
-    """One loop-stack entry as separate narrow signals (a wide struct simulates slower)."""
-    FIELDS = (("valid", 1), ("start", 17), ("end", 16), ("count", 16), ("idx", 16))
+    """One loop-stack entry as separate narrow signals (a wide struct simulates slower).
+    ``last`` is ``idx + 1 >= count`` (this iteration is the last), kept beside ``idx`` so that the
+    fetch stage's loop-back decision needs no adder or comparator."""
+    FIELDS = (("valid", 1), ("start", 17), ("end", 16), ("count", 16), ("idx", 16), ("last", 1))
 
     def __init__(self, name):
         for f, w in self.FIELDS:
@@ -203,15 +205,17 @@ class Sequencer(wiring.Component):
         m.d.comb += push.eq(d_loop & ~l_full)
         new = _LoopEntry("loop_new")
         m.d.comb += [new.valid.eq(1), new.start.eq(d_pc + 1), new.end.eq(d_insn.sq_target),
-                     new.count.eq(d_insn.sq_count), new.idx.eq(0)]
+                     new.count.eq(d_insn.sq_count), new.idx.eq(0), new.last.eq(d_insn.sq_count <= 1)]
         top = _LoopEntry("loop_top")
         m.d.comb += top.eq(new.mux(push, lstack[0]))
 
         # ---- F stage
         hit = Signal(name="loop_hit")
         last = Signal(name="loop_last")
-        m.d.comb += [hit.eq(top.valid & (f_pc == top.end)),
-                     last.eq((top.idx + 1) >= top.count)]
+        # the two compares side by side, so the one with the registered top entry is off the path
+        # from the microcode memory (the pushed entry's end comes from the word in D)
+        m.d.comb += [hit.eq(Mux(push, f_pc == new.end, lstack[0].valid & (f_pc == lstack[0].end))),
+                     last.eq(top.last)]
         f_li = Signal(16)
         m.d.comb += f_li.eq(Mux(top.valid, top.idx, 0))
         next_f = Signal(17)
@@ -271,7 +275,8 @@ class Sequencer(wiring.Component):
                         with m.If(push):
                             with m.If(~(hit & last)):
                                 m.d.sync += lstack[0].eq(new)
-                                m.d.sync += lstack[0].idx.eq(Mux(hit, 1, 0))
+                                m.d.sync += [lstack[0].idx.eq(Mux(hit, 1, 0)),
+                                             lstack[0].last.eq(Mux(hit, new.count <= 2, new.count <= 1))]
                                 for k in range(1, LD):
                                     m.d.sync += lstack[k].eq(lstack[k - 1])
                         with m.Elif(hit & last):
@@ -279,7 +284,9 @@ class Sequencer(wiring.Component):
                                 m.d.sync += lstack[k].eq(lstack[k + 1])
                             m.d.sync += lstack[LD - 1].valid.eq(0)
                         with m.Elif(hit):
-                            m.d.sync += lstack[0].idx.eq(top.idx + 1)
+                            # no push in this cycle: the top is lstack[0]
+                            m.d.sync += [lstack[0].idx.eq(lstack[0].idx + 1),
+                                         lstack[0].last.eq(lstack[0].idx + 2 >= lstack[0].count)]
             with m.Case(State.DRAIN):
                 with m.If(pending != 0):
                     m.d.sync += [cycles.eq(cycles + 1), pending.eq(pending - 1)]
