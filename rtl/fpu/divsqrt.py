@@ -124,11 +124,9 @@ class FPDivSqrt(wiring.Component):
         m.d.comb += b6.eq(Cat(Const(0, 1), b.sig) + Cat(Const(0, 2), b.sig))
         mb3 = Signal(p + 3)
         m.d.comb += mb3.eq((b6 << lzb)[:p + 3])
-        # exponents after normalising, one adder after the leading-zero counts:
-        # quotient a.exp - lza - (b.exp - lzb) = (a.exp - b.exp) + (lzb - lza);
-        # sqrt (a.exp - lza - odd) / 2 with odd = the parity of a.exp - lza
-        e_div = Signal(es)
-        m.d.comb += e_div.eq((a.exp - b.exp) + (lzb - lza))
+        ea = Signal(es)
+        eb = Signal(es)
+        m.d.comb += [ea.eq(a.exp - lza), eb.eq(b.exp - lzb)]
 
         special = Signal()
         sp_bits = Signal(fmt.width)
@@ -157,11 +155,11 @@ class FPDivSqrt(wiring.Component):
                 m.d.comb += [special.eq(1), sp_bits.eq(inf_s(qsign)), sp_flags.eq(FLAG_DZ)]
 
         # sqrt: make the exponent even; radicand X = M2 * 2**(2*(2n-1) - (p-1))
-        e_odd = a.exp[0] ^ lza[0]
+        e_odd = ea[0]
         m2 = Signal(p + 1)
         m.d.comb += m2.eq(Mux(e_odd, Cat(Const(0, 1), ma), ma))
         e_sqrt = Signal(es)
-        m.d.comb += e_sqrt.eq((a.exp - (lza + e_odd)) >> 1)
+        m.d.comb += e_sqrt.eq((ea - e_odd) >> 1)
         x_init = Signal(xw)
         m.d.comb += x_init.eq(m2 << (2 * (2 * n - 1) - (p - 1)))
 
@@ -184,7 +182,7 @@ class FPDivSqrt(wiring.Component):
                 r_sqrt.eq(is_sqrt), r_rm.eq(self.i_rm), r_ftz.eq(self.i_ftz),
                 r_sign.eq(Mux(is_sqrt, 0, qsign)),
                 r_special.eq(special), r_spb.eq(sp_bits), r_spf.eq(sp_flags),
-                r_exp.eq(Mux(is_sqrt, e_sqrt, e_div)),
+                r_exp.eq(Mux(is_sqrt, e_sqrt, ea - eb)),
                 R.eq(Mux(is_sqrt, 0, ma)),
                 Q.eq(0),
                 X.eq(x_init),
