@@ -21,6 +21,8 @@ COMMAND_MODULES = (
     "microasm.kernels.cli",      # robots, compile, eval, report
     "microasm.cmd_rtl",          # export-verilog
     "microasm.cmd_loop",         # loop
+    "microasm.cmd_synth",        # synth
+    "microasm.cmd_build",        # build
 )
 
 

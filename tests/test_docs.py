@@ -24,6 +24,9 @@ from rtl import isa
 from .conftest import ROOT
 
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
+# docs whose latencies are measurements at other pipeline depths, not statements of the ISA's:
+# docs/fpga.md tabulates the units synthesised at explored latencies (`microasm synth --latency N`)
+EXPLORED_LATENCIES = {"fpga.md"}
 FORMATS = tuple(isa.FORMATS)
 
 # English words and class names for the units, beyond their rtl.isa names and mnemonics
@@ -186,7 +189,7 @@ def wrong(stmts):
             if n not in {isa.latency(u, f) for f in fmts}]
 
 
-@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [p for p in DOCS if p.name not in EXPLORED_LATENCIES], ids=lambda p: p.name)
 def test_latencies_quoted_in_docs_equal_the_isa(path):
     bad = wrong(statements(path.read_text()))
     detail = "\n".join(f"  {path.name}:{ln}: {u} {n} ({'/'.join(f)}; rtl.isa: "

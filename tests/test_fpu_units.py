@@ -62,6 +62,15 @@ def test_latency_bounds():
     assert isa.latency("fsgn", "binary32") == 1
 
 
+def test_latency_within_the_cut_points():
+    """No unit is built deeper than its cut points (beyond them a latency only adds delay
+    registers)."""
+    from rtl.fpu.docs import deepest
+    for uname in ("fadd", "fmul", "fcvt", "fdiv"):
+        for fmt in FMTS:
+            assert 2 <= isa.latency(uname, fmt) <= deepest(uname, fmt)
+
+
 # ------------------------------------------------------------------------------ simulation helper
 
 def _golden(function, fmt, rm, ftz, a, b):
