@@ -2,6 +2,8 @@
 yowasp tools' relative paths), and the command's misuse and missing-tool errors.  The bitstream
 build itself takes tens of minutes on the 2-core machine: it is the slow ``fpga`` test."""
 
+import os
+
 import pytest
 
 from microasm.cli import main
@@ -42,6 +44,8 @@ def test_build_missing_tools(monkeypatch, capsys):
 @pytest.mark.slow
 @pytest.mark.fpga
 def test_board_bitstream(tmp_path):
+    if os.environ.get("RAP_BITSTREAM") != "1":
+        pytest.skip("a full-core bitstream build takes about an hour on 2 cores: opt in with RAP_BITSTREAM=1")
     if ulx3s.missing_tools():
         pytest.skip(f"{', '.join(ulx3s.missing_tools())} not installed (pip install 'rap[fpga]')")
     bit, _ = ulx3s.build(tmp_path / "b", device="LFE5U-85F", ucode_depth=isa.DEFAULT_UCODE_DEPTH,
