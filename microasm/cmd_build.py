@@ -4,8 +4,7 @@
 import shutil
 from pathlib import Path
 
-from rtl import isa
-
+from . import options
 from .errors import UsageError
 
 __all__ = ["register", "BOARDS"]
@@ -23,11 +22,8 @@ def register(subparsers):
     p.add_argument("--board", required=True, choices=BOARDS, help="target board")
     p.add_argument("--device", default=ulx3s.DEFAULT_DEVICE,
                    help=f"{', '.join(ulx3s.DEVICES)} (default {ulx3s.DEFAULT_DEVICE})")
-    p.add_argument("--format", default="binary32", choices=sorted(isa.FORMATS), help="number format (binary32)")
-    p.add_argument("--ucode-depth", type=int, default=isa.DEFAULT_UCODE_DEPTH, metavar="N",
-                   help=f"microcode words (default {isa.DEFAULT_UCODE_DEPTH})")
-    p.add_argument("--dmem-depth", type=int, default=isa.DEFAULT_DMEM_DEPTH, metavar="N",
-                   help=f"data-memory words (default {isa.DEFAULT_DMEM_DEPTH})")
+    options.add_format(p)
+    options.add_depths(p)
     p.add_argument("--baud", type=int, default=ulx3s.DEFAULT_BAUD, help=f"UART rate (default {ulx3s.DEFAULT_BAUD})")
     p.add_argument("--out", default="sim_out", metavar="DIR", help="output folder (default sim_out)")
     p.set_defaults(handler=_build)

@@ -4,6 +4,7 @@ import json
 import math
 from pathlib import Path
 
+from . import options
 from .errors import UsageError
 
 __all__ = ["register"]
@@ -57,8 +58,7 @@ def register(sub):
     a("--robot", default="puma560", help="built-in robot name or .toml file (default puma560)")
     a("--controller", default="prescribed", metavar="|".join(CONTROLLERS),
       help="; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()))
-    a("--engine", default="reference", metavar="|".join(ENGINES),
-      help="; ".join(f"{k}: {v}" for k, v in ENGINES.items()))
+    options.add_engine(p, list(ENGINES), "reference")
     a("--format", dest="fmt", default="binary32", choices=("binary32", "binary64"),
       help="RAP's number format on an engine (default binary32)")
     a("--period", type=_positive, default=2.2e-3, metavar="S", help="sampling period t_p in s (default 0.0022)")

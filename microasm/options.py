@@ -20,6 +20,7 @@ ENGINES = {
     "iss": "the instruction-set simulator (golden.iss)",
     "golden": "the bit-exact floating-point models (golden.softfloat_vec, golden.cordic)",
     "reference": "the float64 robot mathematics (golden.robot)",
+    "float64": "a linked control program's float64 twin (loop: the engines' protocol and cycle counts)",
     "amaranth": "the RTL in the Amaranth simulator",
     "verilator": "the RTL compiled by Verilator",
 }

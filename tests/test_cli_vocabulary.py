@@ -117,8 +117,8 @@ def test_same_depth_message_everywhere(capsys):
     messages = set()
     for name in DEPTH_COMMANDS:
         for opt in ("--ucode-depth", "--dmem-depth"):
-            argv = [name, str(EXAMPLES / "dot64.uasm"), opt, "1000"] if name != "export-verilog" else \
-                [name, "-o", "-", opt, "1000"]
+            base = {"export-verilog": ["-o", "-"], "build": ["--board", "ulx3s"]}
+            argv = [name, *base.get(name, [str(EXAMPLES / "dot64.uasm")]), opt, "1000"]
             assert main(argv) == 2
             err = capsys.readouterr().err.strip()
             messages.add(err.replace(opt, "OPT"))
