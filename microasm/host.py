@@ -401,6 +401,7 @@ class AmaranthTransport(BusTransport):
         self._wave = None
         if vcd is not None:          # written raw, given readable names and a .gtkw on close
             from . import waves
+            Path(vcd).parent.mkdir(parents=True, exist_ok=True)     # as the Verilator session does
             self._wave = waves.Output(vcd)
             self._raw = self._wave.tmp_vcd.with_name(self._wave.tmp_vcd.name + ".raw")
             self._stack.enter_context(self.sim.write_vcd(str(self._raw)))
