@@ -3,8 +3,6 @@ Cost: ~15 s (Amaranth) plus the shared binary32 Verilator build.  Waveforms: tes
 
 from pathlib import Path
 
-import pytest
-
 from golden import iss
 from microasm import engines
 from microasm.assembler import assemble_file, assemble_text
@@ -35,11 +33,15 @@ def _small():
     return assemble_text(SMALL, ucode_depth=32, dmem_depth=16)
 
 
-@pytest.mark.parametrize("kw", [{}, {"rounding": isa.RoundingMode.RUP}, {"ftz": True}, {"cycle_limit": 9},
-                                {"start_pc": 3}])
-def test_amaranth_settings(kw):
+def test_amaranth_settings():
+    """Each run setting on the Amaranth engine: the public ``run`` once, then every setting in one
+    batch (one simulator, one elaboration)."""
     img = _small()
-    assert engines.run(img, "amaranth", **kw).state() == iss.run(img, **kw).state()
+    assert engines.run(img, "amaranth").state() == iss.run(img).state()
+    settings = [{"rounding": isa.RoundingMode.RUP}, {"ftz": True}, {"cycle_limit": 9}, {"start_pc": 3}]
+    outs = engines.run_batch_amaranth([engines.HarnessJob(img, **kw) for kw in settings])
+    for kw, out in zip(settings, outs, strict=True):
+        assert out.state() == iss.run(img, **kw).state(), kw
 
 
 def test_verilator_settings():

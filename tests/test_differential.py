@@ -6,7 +6,8 @@ count.
 Cost (normal run): one Verilator build of the binary32 core (cached by content, ~1.5-2 min the
 first time, shared with test_core_engines), then ~35-75 s for 2,000 random programs (assembly,
 static check and ISS in Python dominate; one harness launch runs them all); ~30-50 s for the
-Amaranth programs.  The binary64 Verilator run (400 programs) is marked slow: its own build.
+Amaranth programs.  The normal tier runs a fifth of each seed range, the slow tier the rest.
+The binary64 Verilator run (400 programs) is marked slow: its own build.
 """
 
 from pathlib import Path
@@ -21,9 +22,23 @@ from rtl import isa
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = sorted((ROOT / "examples").glob("*.uasm"))
 
+# Random programs per engine.  The normal tier runs the first QUICK share of each range; the slow
+# tier runs the rest, so the whole suite covers every seed.
 N_VERILATOR = 2000
 N_AMARANTH32 = 40
 N_AMARANTH64 = 12
+QUICK = 5                  # the normal tier runs 1/QUICK of each range
+
+
+def _tiers(start, n):
+    """(quick seeds, slow seeds) of range(start, start + n)."""
+    cut = start + max(1, n // QUICK)
+    return range(start, cut), range(cut, start + n)
+
+
+TIERS = {"verilator32": _tiers(0, N_VERILATOR), "amaranth32": _tiers(20_000, N_AMARANTH32),
+         "amaranth64": _tiers(30_000, N_AMARANTH64)}
+TIER_PARAMS = [pytest.param(0, id="quick"), pytest.param(1, id="rest", marks=pytest.mark.slow)]
 
 
 def _settings(seed, cycles_hint=None):
@@ -94,8 +109,9 @@ def test_examples_verilator():
     _compare(refs, outs, [p.read_text() for p in EXAMPLES], "example-verilator")
 
 
-def test_random_verilator_binary32():
-    jobs, refs, texts = _jobs(range(N_VERILATOR), "binary32", 0.3)
+@pytest.mark.parametrize("tier", TIER_PARAMS)
+def test_random_verilator_binary32(tier):
+    jobs, refs, texts = _jobs(TIERS["verilator32"][tier], "binary32", 0.3)
     stats = {}
     outs = engines.run_batch(jobs, stats=stats)
     _compare(refs, outs, texts, "verilator32")
@@ -109,14 +125,16 @@ def test_random_verilator_binary64():
     _compare(refs, outs, texts, "verilator64")
 
 
-def test_random_amaranth_binary32():
-    jobs, refs, texts = _jobs(range(20_000, 20_000 + N_AMARANTH32), "binary32", 0.25, ucode_depth=256, dmem_depth=64)
+@pytest.mark.parametrize("tier", TIER_PARAMS)
+def test_random_amaranth_binary32(tier):
+    jobs, refs, texts = _jobs(TIERS["amaranth32"][tier], "binary32", 0.25, ucode_depth=256, dmem_depth=64)
     outs = engines.run_batch_amaranth(jobs)
     _compare(refs, outs, texts, "amaranth32")
 
 
-def test_random_amaranth_binary64():
-    jobs, refs, texts = _jobs(range(30_000, 30_000 + N_AMARANTH64), "binary64", 0.25, ucode_depth=256,
+@pytest.mark.parametrize("tier", TIER_PARAMS)
+def test_random_amaranth_binary64(tier):
+    jobs, refs, texts = _jobs(TIERS["amaranth64"][tier], "binary64", 0.25, ucode_depth=256,
                               dmem_depth=64)
     outs = engines.run_batch_amaranth(jobs)
     _compare(refs, outs, texts, "amaranth64")
