@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from rtl import isa
 from rtl.isa import AddrMode, AluOp, AOp, Cond, HaltReason, MemOp, MOp, RoundingMode, SeqOp, WritePort, XOp
 
-__all__ = ["RunResult", "ISS", "run"]
+__all__ = ["RunResult", "ISS", "IssueFault", "run"]
 
 # Writes landing in one cycle are applied lowest priority first, so the highest priority wins.
 _PORT_ORDER = {p: i for i, p in enumerate((WritePort.C2, WritePort.C, WritePort.D, WritePort.M,
@@ -117,6 +117,12 @@ def _fp_tables(fmt):
 _COMPARES = {AOp.CEQ, AOp.CLT, AOp.CLE, AOp.CEQS, AOp.CLTQ, AOp.CLEQ}
 
 
+class IssueFault(RuntimeError):
+    """An operation issued to a folded pipelined unit before its issue interval had passed
+    (``rtl.isa.issue_rules``): the RTL would corrupt the operation in flight, so the ISS stops.
+    The assembler's checker rejects such a program; only an unchecked image reaches this."""
+
+
 class ISS:
     """A predecoded image.  ``run()`` may be called many times; each run starts from the image's
     initial data memory unless ``dmem`` is given."""
@@ -129,27 +135,28 @@ class ISS:
         self.dmem_depth = image.dmem_depth
         aops, xops, mul = _fp_tables(self.fmt)
         lat = {u: isa.latency(u, fname) for u in isa.UNITS}
-        self.div_interval = isa.issue_interval("fdiv", fname)
+        self.rules = isa.issue_rules(fname)
         self.max_latency = max(lat.values())
         prog = []
         for word in image.ucode:
             f = isa.decode(word)
             slots = []
-            # FP slots: (kind, fn, lat, port, d, d2, s1, s2, rm, is_compare)
+            # FP slots: (kind, fn, lat, port, d, d2, s1, s2, rm, is_compare); kind: the unit when it
+            # has an issue interval above 1 (issue_rules), else None
             a_op = f["a_op"]
             if a_op in aops.keys():
                 unit, fn = aops[AOp(a_op)]
-                slots.append(("a", fn, lat[unit], _PORT_ORDER[WritePort.A], f["a_d"], None, f["a_s1"], f["a_s2"],
-                              f["a_rm"], AOp(a_op) in _COMPARES))
+                slots.append((self._kind(unit), fn, lat[unit], _PORT_ORDER[WritePort.A], f["a_d"], None,
+                              f["a_s1"], f["a_s2"], f["a_rm"], AOp(a_op) in _COMPARES))
             if f["m_op"] == MOp.MUL:
-                slots.append(("m", mul[1], lat["fmul"], _PORT_ORDER[WritePort.M], f["m_d"], None, f["m_s1"], f["m_s2"],
-                              f["m_rm"], False))
+                slots.append((self._kind("fmul"), mul[1], lat["fmul"], _PORT_ORDER[WritePort.M], f["m_d"], None,
+                              f["m_s1"], f["m_s2"], f["m_rm"], False))
             x_op = f["x_op"]
             if x_op in xops.keys():
                 unit, fn = xops[XOp(x_op)]
                 port = WritePort.D if unit == "fdiv" else WritePort.C
                 d2 = f["x_d2"] if x_op == XOp.SINCOS else None
-                slots.append(("d" if unit == "fdiv" else "c", fn, lat[unit], _PORT_ORDER[port], f["x_d"], d2,
+                slots.append((self._kind(unit), fn, lat[unit], _PORT_ORDER[port], f["x_d"], d2,
                               f["x_s1"], f["x_s2"], f["x_rm"], False))
             mem = None
             if f["mem_op"] in (MemOp.LD, MemOp.ST):
@@ -161,6 +168,9 @@ class ISS:
             prog.append((tuple(slots), mem, alu, seq))
         self.prog = prog
         self.lat_load = lat["load"]
+
+    def _kind(self, unit):
+        return unit if unit in self.rules else None
 
     def run(self, *, rounding=RoundingMode.RNE, ftz=False, cycle_limit=0, start_pc=None, dmem=None,
             max_cycles=None, resume=None) -> RunResult:
@@ -189,7 +199,7 @@ class ISS:
         pending = {}            # land cycle -> list of (order, reg, value, flags)
         last_land = 0
         div_pending = None      # (land cycle, entry) of the divider's operation in flight
-        div_free = 0            # first cycle the divider accepts a new operation
+        unit_free = {}          # unit -> first cycle it accepts a new operation (issue_rules units)
         loops = []              # [start, end, count, idx]
         calls = []
         pc = self.image.entry if start_pc is None else start_pc
@@ -236,14 +246,18 @@ class ISS:
                     entries = [(order, d, res[0], res[2]), (_ORDER_C2, d2, res[1], 0)]
                 else:
                     entries = [(order, d, res[0], res[1])]
-                if kind == "d":
+                if kind == "fdiv":
                     # issuing while busy abandons the operation in flight, unless its result is
                     # being written in this very cycle (its last, t_old + L - 1)
-                    if div_pending is not None and t < div_free and t < div_pending[0] - 1:
+                    if div_pending is not None and t < unit_free[kind] and t < div_pending[0] - 1:
                         old_land, old_entry = div_pending
                         pending[old_land].remove(old_entry)
                     div_pending = (land, entries[0])
-                    div_free = t + self.div_interval
+                elif kind is not None and t < unit_free.get(kind, 0):
+                    raise IssueFault(f"ISS: {kind} issued at pc={pc} in cycle {t}, {unit_free[kind] - t} "
+                                     f"cycle(s) before its issue interval {self.rules[kind]} has passed")
+                if kind is not None:
+                    unit_free[kind] = t + self.rules[kind]
                 lst.extend(entries)
                 if land > last_land:
                     last_land = land

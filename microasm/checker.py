@@ -9,7 +9,8 @@ subroutine).  Against that set it reports:
 
 * a register (or fcc) read before its producer's latency has elapsed;
 * two writes landing on one write port, or on one register, in the same cycle;
-* issue to the busy (non-pipelined) divide/sqrt unit;
+* issue to a unit before its issue interval has passed (``rtl.isa.issue_rules``: the divide/sqrt
+  unit, and any other unit whose interval is above 1, e.g. a folded CORDIC);
 * the loop-body rules, branches into or out of loop bodies, loop nesting depth;
 * reserved opcode values, the address ALU and a post-increment writing one register;
 * (warning) writes to one register landing out of program order.
@@ -27,7 +28,7 @@ _FCC = "fcc"
 
 class Effects:
     """What one microinstruction reads and writes, derived from its fields and rtl.isa."""
-    __slots__ = ("reads", "writes", "fcc_write", "fcc_read", "div", "seq", "cond", "target", "count",
+    __slots__ = ("reads", "writes", "fcc_write", "fcc_read", "busy", "seq", "cond", "target", "count",
                  "alu_ar", "post_ar", "reserved")
 
     def __init__(self):
@@ -35,7 +36,7 @@ class Effects:
         self.writes = []      # (reg, port, latency, field, mnemonic)
         self.fcc_write = None  # (latency, mnemonic)
         self.fcc_read = False
-        self.div = None       # mnemonic when the divide/sqrt unit is issued
+        self.busy = None      # (unit, interval, mnemonic) when a unit with an issue interval > 1 issues
         self.reserved = []    # (field, value)
         self.alu_ar = None
         self.post_ar = None
@@ -45,6 +46,7 @@ def decode_effects(word, fmt):
     f = isa.decode(word)
     e = Effects()
     fname = fmt.name
+    rules = isa.issue_rules(fname)
     for slot, enum in (("add", AOp), ("mul", MOp), ("xfn", XOp)):
         p = isa.SLOT_PREFIX[slot]
         opfield = isa.SLOT_OP_FIELD[slot]
@@ -70,8 +72,8 @@ def decode_effects(word, fmt):
             e.writes.append((f[f"{p}_d"], unit.port, L, f"{p}_d", info.mnemonic))
         if info.dests == 2:
             e.writes.append((f[f"{p}_d2"], WritePort.C2, L, f"{p}_d2", info.mnemonic))
-        if not unit.pipelined:
-            e.div = info.mnemonic
+        if info.unit in rules:
+            e.busy = (info.unit, rules[info.unit], info.mnemonic)
     mop = f["mem_op"]
     if mop == MemOp.LD:
         e.writes.append((f["mem_r"], WritePort.L, isa.latency("load", fname), "mem_r", "ld"))
@@ -102,6 +104,16 @@ def decode_effects(word, fmt):
     e.target = f["sq_target"]
     e.count = f["sq_count"]
     return e
+
+
+def _busy_state(busy):
+    return frozenset((u, rem, prod) for u, (rem, prod) in busy.items())
+
+
+def _busy_text(unit, interval, rem, where):
+    what = "the divide/sqrt unit" if unit == "fdiv" else f"the {unit} unit"
+    return (f"{what} is busy for {rem} more cycle{'s' if rem != 1 else ''} with the operation issued at "
+            f"{where} (issue interval {interval})")
 
 
 def _loc(infos, addr):
@@ -165,7 +177,6 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
     n = len(ucode)
     eff = [decode_effects(w, fmt) for w in ucode]
     bp = isa.BRANCH_PENALTY
-    div_interval = isa.issue_interval("fdiv", fmt.name)
 
     def report(addr, fld, severity, text):
         key = (addr, fld, text)
@@ -298,15 +309,16 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                 return m
         return "?"
 
-    # dataflow: state = (frozenset of (reg, port, rem, producer_addr, field), div_rem, div_prod)
+    # dataflow: state = (frozenset of (reg, port, rem, producer_addr, field),
+    #                    frozenset of (unit, cycles until it accepts an operation, producer_addr))
     states = {}
     work = []
     if 0 <= entry < n:
-        states[entry] = (frozenset(), 0, None)
+        states[entry] = (frozenset(), frozenset())
         work.append(entry)
     while work:
         a = work.pop()
-        pend, div_rem, div_prod = states[a]
+        pend, busy = states[a]
         e = eff[a]
         # hazards at issue (report each distinct problem once)
         for reg, fld in e.reads:
@@ -319,10 +331,10 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                 if r == _FCC:
                     report(a, "sq_cond", "error", f"fcc is read {rem} cycle{'s' if rem != 1 else ''} before the "
                            f"compare at {_loc(infos, prod)} writes it")
-        if e.div is not None and div_rem > 0:
-            report(a, "x_op", "error",
-                   f"the divide/sqrt unit is busy for {div_rem} more cycle{'s' if div_rem != 1 else ''} with the "
-                   f"operation issued at {_loc(infos, div_prod)}")
+        if e.busy is not None:
+            for unit, rem, prod in busy:
+                if unit == e.busy[0]:
+                    report(a, "x_op", "error", _busy_text(unit, e.busy[1], rem, _loc(infos, prod)))
         new = []
         for reg, port, L, fld, _m in e.writes:
             for (r, p2, rem, prod, pf) in pend:
@@ -347,8 +359,9 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                 if r == _FCC and rem > fcc_new[0]:
                     report(a, None, "warning", f"fcc is written out of order (the compare at "
                            f"{_loc(infos, prod)} lands later)")
-        out_div = (div_interval if e.div is not None else div_rem)
-        out_div_prod = a if e.div is not None else div_prod
+        busy_out = {u: (rem, prod) for u, rem, prod in busy}
+        if e.busy is not None:
+            busy_out[e.busy[0]] = (e.busy[1], a)
         for b, adv in succ(a):
             if not 0 <= b < n:
                 continue
@@ -358,17 +371,15 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                     p_out.add((reg, port, L - adv, a, fld))
             if fcc_new is not None and fcc_new[0] - adv > 0:
                 p_out.add((_FCC, None, fcc_new[0] - adv, a, "fcc"))
-            d_out = max(out_div - adv, 0)
-            dp = out_div_prod if d_out else None
+            b_out = {u: (rem - adv, prod) for u, (rem, prod) in busy_out.items() if rem - adv > 0}
             old = states.get(b)
             if old is None:
-                merged = (frozenset(p_out), d_out, dp)
+                merged = (frozenset(p_out), _busy_state(b_out))
             else:
-                u = old[0] | p_out
-                if d_out > old[1]:
-                    merged = (u, d_out, dp)
-                else:
-                    merged = (u, old[1], old[2])
+                for u, rem, prod in old[1]:            # keep the longest wait per unit over the paths
+                    if rem >= b_out.get(u, (0, None))[0]:
+                        b_out[u] = (rem, prod)
+                merged = (old[0] | p_out, _busy_state(b_out))
             if merged != old:
                 states[b] = merged
                 work.append(b)

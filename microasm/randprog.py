@@ -50,7 +50,8 @@ class _Sched:
         self.ports = set()       # (port, land cycle)
         self.fcc_ready = 0
         self.fcc_lands = set()
-        self.div_free = 0
+        self.rules = isa.issue_rules(fmt.name)
+        self.unit_free = {}      # unit -> first cycle it accepts an operation (units of issue_rules)
 
     def lat(self, unit):
         return isa.latency(unit, self.fmt.name)
@@ -71,7 +72,14 @@ class _Sched:
 
     def quiet_at(self):
         """First cycle at which nothing is in flight."""
-        return max([self.t, self.fcc_ready, self.div_free] + list(self.ready.values()))
+        return max([self.t, self.fcc_ready, *self.unit_free.values()] + list(self.ready.values()))
+
+    def unit_ready(self, unit):
+        return self.unit_free.get(unit, 0) <= self.t
+
+    def issue(self, unit):
+        if unit in self.rules:
+            self.unit_free[unit] = self.t + self.rules[unit]
 
 
 class Generator:
@@ -122,28 +130,30 @@ class Generator:
         """One microinstruction issued at cycle ``s.t`` (slot texts), scheduling its operations."""
         r = self.rng
         slots = []
-        fname = self.fmt.name
         if r.random() < density:
             op = r.choice(self.aops)
             L = s.lat(op.unit)
             srcs = [self.freg() for _ in range(op.srcs)]
-            if all(s.readable(x) for x in srcs):
+            if all(s.readable(x) for x in srcs) and s.unit_ready(op.unit):
                 if op.writes_fcc:
                     land = s.t + L
                     if land not in s.fcc_lands and s.fcc_ready <= land:
                         s.fcc_lands.add(land)
                         s.fcc_ready = max(s.fcc_ready, land)
+                        s.issue(op.unit)
                         slots.append(f"{op.mnemonic}{self.rm(op)} " + ", ".join(f"f{x}" for x in srcs))
                 else:
                     d = self.freg()
                     if s.can_write(d, isa.WritePort.A, L):
                         s.write(d, isa.WritePort.A, L)
+                        s.issue(op.unit)
                         slots.append(f"{op.mnemonic}{self.rm(op)} f{d}, " + ", ".join(f"f{x}" for x in srcs))
         if r.random() < density * 0.6:
             L = s.lat("fmul")
             a, b, d = self.freg(), self.freg(), self.freg()
-            if s.readable(a) and s.readable(b) and s.can_write(d, isa.WritePort.M, L):
+            if s.readable(a) and s.readable(b) and s.unit_ready("fmul") and s.can_write(d, isa.WritePort.M, L):
                 s.write(d, isa.WritePort.M, L)
+                s.issue("fmul")
                 op = isa.MNEMONICS["mul"]
                 slots.append(f"mul{self.rm(op)} f{d}, f{a}, f{b}")
         if r.random() < density * 0.25:
@@ -151,12 +161,12 @@ class Generator:
             L = s.lat(op.unit)
             srcs = [self.freg() for _ in range(op.srcs)]
             d = self.freg()
-            ok = all(s.readable(x) for x in srcs)
+            ok = all(s.readable(x) for x in srcs) and s.unit_ready(op.unit)
             if op.unit == "fdiv":
-                ok = ok and s.t >= s.div_free and s.can_write(d, isa.WritePort.D, L)
+                ok = ok and s.can_write(d, isa.WritePort.D, L)
                 if ok:
                     s.write(d, isa.WritePort.D, L)
-                    s.div_free = s.t + isa.issue_interval("fdiv", fname)
+                    s.issue(op.unit)
                     slots.append(f"{op.mnemonic}{self.rm(op)} f{d}, " + ", ".join(f"f{x}" for x in srcs))
             elif op.dests == 2:
                 d2 = self.freg()
@@ -164,10 +174,12 @@ class Generator:
                 if ok:
                     s.write(d, isa.WritePort.C, L)
                     s.write(d2, isa.WritePort.C2, L)
+                    s.issue(op.unit)
                     slots.append(f"{op.mnemonic} f{d}, f{d2}, f{srcs[0]}")
             else:
                 if ok and s.can_write(d, isa.WritePort.C, L):
                     s.write(d, isa.WritePort.C, L)
+                    s.issue(op.unit)
                     slots.append(f"{op.mnemonic} f{d}, " + ", ".join(f"f{x}" for x in srcs))
         post_ar = None
         if r.random() < density * 0.8:

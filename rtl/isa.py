@@ -21,7 +21,7 @@ __all__ = [
     "Format", "FORMATS", "RoundingMode", "RM", "Flag", "HaltReason",
     "AOp", "MOp", "XOp", "MemOp", "AddrMode", "AluOp", "SeqOp", "Cond",
     "Field", "FIELDS", "WORD_BITS", "HEX_DIGITS", "OpInfo", "OPS", "MNEMONICS",
-    "WritePort", "Unit", "UNITS", "latency", "issue_interval",
+    "WritePort", "Unit", "UNITS", "latency", "issue_interval", "issue_rules", "CORDIC_INTERVAL",
     "NUM_FREGS", "NUM_AREGS", "CALL_DEPTH", "LOOP_DEPTH", "BRANCH_PENALTY", "PIPELINE_FILL",
     "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "CSRField", "CSRInfo", "CSR_MAP", "csr_field",
     "csr_markdown", "HOST_REGION", "MAGIC",
@@ -356,16 +356,23 @@ def _both(n):
     return {"binary32": n, "binary64": n}
 
 
+# The CORDIC's issue interval (1: fully pipelined).  R > 1 folds its iteration stages onto fewer
+# physical stages (rtl/cordic.py; R must divide its 22 / 44 iteration groups: 2 or 11 in
+# binary32, 2, 4, 11 or 22 in binary64) at the same latency; the assembler's checker, the ISS, the
+# kernel scheduler and the random-program generator follow (see ``issue_rules``).
+CORDIC_INTERVAL = _both(1)
+
+
 UNITS = {
-    "fadd": Unit("fadd", WritePort.A, True, _both(4), _both(1), "IEEE add/subtract"),
+    "fadd": Unit("fadd", WritePort.A, True, _both(7), _both(1), "IEEE add/subtract"),
     "fcmp": Unit("fcmp", WritePort.A, True, _both(2), _both(1),
                  "compare (writes the FP condition, no register) and min/max"),
     "fsgn": Unit("fsgn", WritePort.A, True, _both(1), _both(1), "abs, neg, copysign, move"),
-    "fcvt": Unit("fcvt", WritePort.A, True, _both(3), _both(1), "int32/float and format conversions"),
-    "fmul": Unit("fmul", WritePort.M, True, _both(4), _both(1), "IEEE multiply"),
-    "fdiv": Unit("fdiv", WritePort.D, False, {"binary32": 16, "binary64": 17},
-                 {"binary32": 16, "binary64": 17}, "divide and square root, radix-4 digit recurrence"),
-    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 31, "binary64": 53}, _both(1),
+    "fcvt": Unit("fcvt", WritePort.A, True, _both(5), _both(1), "int32/float and format conversions"),
+    "fmul": Unit("fmul", WritePort.M, True, {"binary32": 7, "binary64": 8}, _both(1), "IEEE multiply"),
+    "fdiv": Unit("fdiv", WritePort.D, False, {"binary32": 19, "binary64": 34},
+                 {"binary32": 19, "binary64": 34}, "divide and square root, radix-4 digit recurrence"),
+    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 54}, CORDIC_INTERVAL,
                    "circular CORDIC: sin, cos, sincos, atan2"),
     "load": Unit("load", WritePort.L, True, _both(2), _both(1), "data memory to register"),
     "store": Unit("store", None, True, _both(1), _both(1), "register to data memory"),
@@ -429,6 +436,15 @@ def latency(unit: str, fmt: str = "binary32") -> int:
 
 def issue_interval(unit: str, fmt: str = "binary32") -> int:
     return UNITS[unit].interval[fmt]
+
+
+def issue_rules(fmt: str = "binary32") -> dict:
+    """The issue-interval rule, {unit: interval} for every unit whose issue interval is above 1: an
+    operation of such a unit issued in cycle t admits the next one on that unit in cycle t + interval
+    at the earliest.  The assembler's checker rejects an earlier issue; the ISS models one as the
+    RTL behaves: the divider (not pipelined) abandons the operation in flight, a folded pipelined
+    unit (the CORDIC) would corrupt it, which the ISS refuses (:class:`golden.iss.IssueFault`)."""
+    return {name: u.interval[fmt] for name, u in UNITS.items() if u.interval[fmt] > 1}
 
 
 # --------------------------------------------------------------------------------------------

@@ -53,7 +53,8 @@ def test_diagnostic_render_has_caret():
         assemble_text("        mul f1, f2, f3\n        add f4, f1, f1\n        halt\n", "prog.uasm")
     text = str(exc.value)
     first = text.splitlines()[:3]
-    assert first[0].startswith("prog.uasm:2:17: error: f1 is read 3 cycles before the result of 'mul' at prog.uasm:1")
+    early = isa.latency("fmul") - 1
+    assert first[0].startswith(f"prog.uasm:2:17: error: f1 is read {early} cycles before the result of 'mul' at prog.uasm:1")
     assert first[1] == "        add f4, f1, f1"
     assert first[2] == " " * 16 + "^"
 

@@ -193,7 +193,7 @@ def test_latencies_come_from_isa(monkeypatch):
     x = np.random.default_rng(9).uniform(-2, 2, 6)
     base, _, _ = run_graph(g, F32, {"x": x})
     u = isa.UNITS["fmul"]
-    monkeypatch.setitem(isa.UNITS, "fmul", dataclasses.replace(u, latency={"binary32": 7, "binary64": 7}))
+    monkeypatch.setitem(isa.UNITS, "fmul", dataclasses.replace(u, latency={f: n + 3 for f, n in u.latency.items()}))
     slow, got, exp = run_graph(g, F32, {"x": x})
     assert got == exp
     assert slow.cycles > base.cycles

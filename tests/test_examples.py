@@ -100,8 +100,10 @@ def test_matvec6(seed):
         y.append(F32(F32(F32(p[0] + p[1]) + F32(p[2] + p[3])) + F32(p[4] + p[5])))
     assert bits(get(img, res, "vec_y")) == bits(y)
     # a row: p2 + p3 can start once the 4th element is loaded and multiplied; then three adder
-    # levels (u1, v, y) and the store.
-    row = 4 + L["load"] + L["fmul"] + 3 * L["fadd"]
+    # levels (u1, v, y) and the store.  The program also runs in binary64 (tests/test_bridge.py), so
+    # it waits for the longer multiplier latency of the two formats.
+    mul = max(isa.latency("fmul", f) for f in isa.FORMATS)
+    row = 4 + L["load"] + mul + 3 * L["fadd"]
     assert res.cycles == FILL + 8 + 6 * row + 1
 
 

@@ -24,7 +24,9 @@ from rtl.fpu.sign import FPSign
 UNITS = {"add": (FPAdd, "fadd"), "mul": (FPMul, "fmul"), "divsqrt": (FPDivSqrt, "fdiv"),
          "convert": (FPConvert, "fcvt"), "compare": (FPCompare, "fcmp"), "sign": (FPSign, "fsgn")}
 FMTS = ["binary32", "binary64"]
-BOUNDS = {"fadd": 4, "fmul": 4, "fcvt": 3, "fcmp": 2}
+# issue 10 (timing closure on LFE5U-85F-8, docs/fpga.md): the fewest stages that meet 100 MHz
+# (binary32) / 80 MHz (binary64); binary32 / binary64
+BOUNDS = {"fadd": (7, 7), "fmul": (7, 8), "fcvt": (5, 5), "fcmp": (2, 2)}
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "fpu.md"
 
 
@@ -54,11 +56,11 @@ def test_constructor_accepts_format_and_name(unit, fmt):
 
 
 def test_latency_bounds():
-    for uname, bound in BOUNDS.items():
-        for fmt in FMTS:
+    for uname, bounds in BOUNDS.items():
+        for fmt, bound in zip(("binary32", "binary64"), bounds):
             assert isa.latency(uname, fmt) <= bound
             assert isa.issue_interval(uname, fmt) == 1
-    assert isa.latency("fdiv", "binary32") <= 16 and isa.latency("fdiv", "binary64") <= 30
+    assert isa.latency("fdiv", "binary32") <= 19 and isa.latency("fdiv", "binary64") <= 34
     assert isa.latency("fsgn", "binary32") == 1
 
 

@@ -64,14 +64,12 @@ def test_every_op_has_a_unit_and_latency():
 
 
 def test_latency_bounds_of_the_issues():
-    # issue 3: add <= 4, mul <= 4, convert <= 3, compare <= 2, div/sqrt <= 16 / 30; issue 4: CORDIC <= 32 / 60
-    for fmt in isa.FORMATS:
-        assert isa.latency("fadd", fmt) <= 4
-        assert isa.latency("fmul", fmt) <= 4
-        assert isa.latency("fcvt", fmt) <= 3
-        assert isa.latency("fcmp", fmt) <= 2
-    assert isa.latency("fdiv", "binary32") <= 16 and isa.latency("fdiv", "binary64") <= 30
-    assert isa.latency("cordic", "binary32") <= 32 and isa.latency("cordic", "binary64") <= 60
+    # issue 10: the pipeline depths of the ECP5 timing closure (docs/fpga.md), binary32 / binary64:
+    # add <= 7 / 7, mul <= 7 / 8, convert <= 5 / 5, compare <= 2, div/sqrt <= 19 / 34;
+    # issue 4: CORDIC <= 32 / 60
+    bounds = {"fadd": (7, 7), "fmul": (7, 8), "fcvt": (5, 5), "fcmp": (2, 2), "fdiv": (19, 34), "cordic": (32, 60)}
+    for unit, (b32, b64) in bounds.items():
+        assert isa.latency(unit, "binary32") <= b32 and isa.latency(unit, "binary64") <= b64
     for unit in ("fadd", "fmul", "fcvt", "fcmp", "cordic"):
         assert isa.UNITS[unit].pipelined and isa.issue_interval(unit) == 1
 

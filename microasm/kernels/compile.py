@@ -11,8 +11,9 @@ Scheduler (cycle by cycle, one microinstruction per cycle):
 * per cycle at most one operation per slot (add-class, multiply, divide/sqrt/CORDIC) and one memory
   transfer (load or store); an operation issues only when each operand's producer latency has
   elapsed (``rtl.isa`` latencies, never hard-coded); write port A (add 4, sign ops 1, compare 2,
-  convert 3) is reserved per landing cycle so no two results share it; the divide/sqrt unit is
-  not issued again before its issue interval has passed;
+  convert 3) is reserved per landing cycle so no two results share it; a unit with an issue
+  interval above 1 (``rtl.isa.issue_rules``: the divide/sqrt unit, a folded CORDIC) is not issued
+  again before its interval has passed;
 * registers: a destination is allocated at issue and held from then (the static checker forbids
   reading a register while a write to it is in flight) until the value's last reader issues; a
   register freed by a reader in cycle t may be the destination of an operation issued in cycle t
@@ -130,7 +131,7 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
         raise CompileError(f"register count must be {MIN_REGS}..{isa.NUM_FREGS}")
     lat = {u: isa.latency(u, fmt) for u in isa.UNITS}
     L_LD = lat["load"]
-    div_interval = isa.issue_interval("fdiv", fmt)
+    rules = isa.issue_rules(fmt)
     live = g.live()
     ops = _lower(g, live)
     for k, o in enumerate(ops):
@@ -201,17 +202,19 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
     n_loads = len(memvals)
     n_stores = sum(len(v) for v in stores.values())
     slot_ops = {"add": 0, "mul": 0, "xfn": 0}
-    n_div = 0
+    per_unit = {}
     for o in ops:
         slot_ops[o.slot] += 1
-        if o.unit == "fdiv":
-            n_div += 1
+        per_unit.setdefault(o.unit, [o.slot, 0])[1] += 1
     cp = max([L_LD + h_avail[n] for n in memvals] + [0])
     bounds = {"memory": n_loads + n_stores, "add": slot_ops["add"], "mul": slot_ops["mul"],
-              "xfn": max(slot_ops["xfn"], (n_div - 1) * div_interval + 1 if n_div else 0),
-              "critical_path": cp}
+              "xfn": slot_ops["xfn"], "critical_path": cp}
+    for u, ii in rules.items():             # a unit's operations issue at least ii cycles apart
+        if u in per_unit:
+            slot, count = per_unit[u]
+            bounds[slot] = max(bounds[slot], (count - 1) * ii + 1)
     lower = isa.PIPELINE_FILL + max(bounds.values())
-    refined = isa.PIPELINE_FILL + _release_bound(ops, memvals, stores, h_avail, L_LD, div_interval)
+    refined = isa.PIPELINE_FILL + _release_bound(ops, memvals, stores, h_avail, L_LD, rules)
     in_syms = {sym: int(np.prod(s)) if s else 1 for sym, s in inputs_layout.values()}
     fixed_words = sum(in_syms.values()) + sum(len(v) for k, v in out_init.items() if k not in in_syms) + \
         len(const_index)
@@ -223,7 +226,7 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
         how = ("height" if window is None else f"slack {window}") + (", early stores" if early else "")
         if progress:
             progress(k, len(STRATEGIES), how, None)
-        sched = _Scheduler(g, ops, consumers, stores, home, set(memvals), lat, div_interval, nregs, strategy,
+        sched = _Scheduler(g, ops, consumers, stores, home, set(memvals), lat, rules, nregs, strategy,
                            wait, f"{prefix}spill")
         try:
             instrs, sstats = sched.run()
@@ -255,27 +258,27 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
                           stats=stats, label=label, out_init=out_init, data_lines=data_lines, text_lines=text_lines)
 
 
-def _release_bound(ops, memvals, stores, h_avail, L_LD, div_interval):
+def _release_bound(ops, memvals, stores, h_avail, L_LD, rules):
     """A tighter lower bound on the instruction count that accounts for release times: for every
     unit, the operations that cannot start before r (their as-soon-as-possible time, from loads at
     cycle 0 and the latencies) need r + (count - 1) * interval + (their smallest height) cycles, and
     symmetrically for the operations whose height is at least h."""
     avail = {n: L_LD for n in memvals}
-    groups = {"add": [], "mul": [], "xfn": [], "div": [], "mem": []}
+    groups = {"add": [], "mul": [], "xfn": [], "mem": [], **{u: [] for u in rules}}
     for o in ops:                                  # ops are in topological order
         a = max((avail[s] for s in o.srcs), default=0)
         for d in o.dests:
             avail[d] = a + o.latency
         groups[o.slot].append((a, o.height))
-        if o.unit == "fdiv":
-            groups["div"].append((a, o.height))
+        if o.unit in rules:
+            groups[o.unit].append((a, o.height))
     groups["mem"] = [(0, L_LD + h_avail[n]) for n in memvals] + \
         [(avail[n], 1) for n, places in stores.items() for _ in places]
     best = 0
     for name, items in groups.items():
         if not items:
             continue
-        ii = div_interval if name == "div" else 1
+        ii = rules.get(name, 1)
         for key in (0, 1):
             items.sort(key=lambda x: -x[key])
             cnt, lo = 0, None
@@ -289,7 +292,7 @@ def _release_bound(ops, memvals, stores, h_avail, L_LD, div_interval):
 
 
 class _Scheduler:
-    def __init__(self, g, ops, consumers, stores, home, memvals, lat, div_interval, nregs, strategy, wait, spill):
+    def __init__(self, g, ops, consumers, stores, home, memvals, lat, rules, nregs, strategy, wait, spill):
         self.g = g
         self.wait = wait          # (symbol, offset) of a store -> the input node that must be consumed first
         self.spill = spill        # the spill area's symbol
@@ -299,7 +302,7 @@ class _Scheduler:
         self.home = dict(home)
         self.memvals = memvals
         self.lat = lat
-        self.div_interval = div_interval
+        self.rules = rules        # unit -> issue interval, for the units whose interval is above 1
         self.nregs = nregs
         self.spill_size = 0
         self.window, self.early_stores = strategy
@@ -311,7 +314,7 @@ class _Scheduler:
         reserve = max(1, int(nregs * LOAD_RESERVE_FRACTION))
         rem_slot = {"add": 0, "mul": 0, "xfn": 0}
         for o in ops:
-            rem_slot[o.slot] += self.div_interval if o.unit == "fdiv" else 1
+            rem_slot[o.slot] += self.rules.get(o.unit, 1)
         remaining = {}
         for n, cs in consumers.items():
             remaining[n] = len(cs) + len(self.stores.get(n, ()))
@@ -323,7 +326,7 @@ class _Scheduler:
         reg_of, ready = {}, {}
         free = set(range(nregs))
         port_a = set()
-        div_free = 0
+        unit_free = {}            # unit -> first cycle it accepts an operation (units of self.rules)
         free_spill = []
         spill_of = {}
         instrs = []
@@ -354,7 +357,7 @@ class _Scheduler:
                 land = t + o.latency - 1
                 if o.slot == "add" and land in port_a:
                     continue
-                if o.unit == "fdiv" and t < div_free:
+                if t < unit_free.get(o.unit, 0):
                     continue
                 srcs = set(o.srcs)
                 frees = [s for s in srcs if remaining[s] == 1]
@@ -379,12 +382,12 @@ class _Scheduler:
                             frontier.add(c.index)
                 if o.slot == "add":
                     port_a.add(land)
-                if o.unit == "fdiv":
-                    div_free = t + self.div_interval
+                if o.unit in self.rules:
+                    unit_free[o.unit] = t + self.rules[o.unit]
                 frontier.discard(o.index)
                 unissued -= 1
                 unissued_set.discard(o.index)
-                rem_slot[o.slot] -= self.div_interval if o.unit == "fdiv" else 1
+                rem_slot[o.slot] -= self.rules.get(o.unit, 1)
                 slots[o.slot] = _fmt_op(o, dregs, sregs)
             # -- memory slot -----------------------------------------------------------------------
             store_c = [n for n in self.stores if self.stores[n] and n in reg_of and ready[n] <= t

@@ -1,0 +1,112 @@
+"""The issue-interval rule for every unit (``rtl.isa.issue_rules``), exercised on a folded CORDIC
+(issue interval 2, set by patching the ISA table as ``rtl/isa.py``'s ``CORDIC_INTERVAL`` would):
+the assembler's checker rejects a too-early issue, the ISS refuses one, the kernel scheduler
+spaces the CORDIC operations (compiled kernels assemble and run bit-exact), and the RTL core with
+the folded CORDIC equals the ISS."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from golden.iss import ISS, IssueFault
+from golden.robots import load_robot
+from microasm import engines
+from microasm.assembler import assemble_text
+from microasm.errors import SourceError
+from microasm.kernels.kernels import compile_kernel, sample_inputs
+from microasm.kernels.runner import assemble, expected_bits, run_compiled
+from rtl import isa
+
+FMT = "binary32"
+
+
+def set_interval(monkeypatch, unit, n, fmt=FMT):
+    spec = isa.UNITS[unit]
+    monkeypatch.setitem(isa.UNITS, unit, dataclasses.replace(spec, interval={**spec.interval, fmt: n}))
+
+
+@pytest.fixture
+def folded(monkeypatch):
+    set_interval(monkeypatch, "cordic", 2)
+    return 2
+
+
+def program(gap, n=4):
+    """Loads, then ``n`` CORDIC operations ``gap`` cycles apart, the results stored."""
+    ops = ["sin f10, f1", "cos f11, f2", "sincos f12, f13, f3", "atan2 f14, f1, f2"][:n]
+    lines = [".data", "x: .float 0.5, -1.25, 2.0", "out: .space 5", ".text",
+             "        ld f1, [x]", "        ld f2, [x + 1]", "        ld f3, [x + 2]"]
+    for k, op in enumerate(ops):
+        lines.append("        " + op)
+        if k < len(ops) - 1:
+            lines += ["        nop"] * (gap - 1)
+    lines += ["        nop"] * (isa.latency("cordic", FMT) - 1)
+    lines += [f"        st f{10 + k}, [out + {k}]" for k in range(5)] + ["        halt"]
+    return "\n".join(lines) + "\n"
+
+
+def test_the_rule_lists_every_unit_with_an_interval_above_1(folded):
+    rules = isa.issue_rules(FMT)
+    assert rules == {u: spec.interval[FMT] for u, spec in isa.UNITS.items() if spec.interval[FMT] > 1}
+    assert rules["cordic"] == folded and rules["fdiv"] == isa.latency("fdiv", FMT)
+
+
+def test_default_cordic_is_fully_pipelined():
+    assert isa.issue_interval("cordic", FMT) == 1 and "cordic" not in isa.issue_rules(FMT)
+    assemble_text(program(1), "p.uasm")          # back to back is legal
+
+
+def test_checker_rejects_a_too_early_cordic_issue(folded):
+    with pytest.raises(SourceError) as exc:
+        assemble_text(program(folded - 1), "p.uasm")
+    errs = exc.value.diagnostics
+    assert errs and all("the cordic unit is busy for 1 more cycle" in d.text for d in errs)
+    assert len(errs) == 3 and errs[0].line == 9              # each of the three later operations
+    assemble_text(program(folded), "p.uasm")                 # the interval apart: legal
+
+
+def test_checker_follows_the_interval_around_a_loop(folded):
+    text = "        loop 3, end\nend:    sin f2, f1\n        halt\n"
+    with pytest.raises(SourceError, match="the cordic unit is busy"):
+        assemble_text(text, "p.uasm")
+    assemble_text("        loop 3, end\n        sin f2, f1\nend:    nop\n        halt\n", "p.uasm")
+
+
+def test_iss_refuses_a_too_early_issue_and_agrees_when_spaced(monkeypatch, folded):
+    early = assemble_text(program(folded - 1), "p.uasm", check=False)
+    with pytest.raises(IssueFault, match="cordic issued at pc=4 in cycle 6, 1 cycle"):
+        ISS(early).run()
+    spaced = assemble_text(program(folded), "p.uasm")
+    got = ISS(spaced).run()
+    set_interval(monkeypatch, "cordic", 1)
+    want = ISS(spaced).run()              # the folding changes nothing but the issue rule
+    assert got.state() == want.state() and got.halt_reason == isa.HaltReason.HALT
+
+
+@pytest.mark.parametrize("kernel", ["fk", "jacobian"])
+def test_scheduler_spaces_cordic_operations(folded, kernel):
+    robot = load_robot("puma560")
+    ck = compile_kernel(kernel, robot, FMT)
+    img = assemble(ck)                    # the checker proves the spacing under interval 2
+    cordic = {o.op for o in isa.OPS if o.unit == "cordic"}
+    at = [t for t, w in enumerate(img.ucode) if isa.decode(w)["x_op"] in cordic]   # straight line: t = cycle
+    assert len(at) > 1 and min(b - a for a, b in zip(at, at[1:])) >= folded
+    assert ck.bounds["xfn"] >= (len(at) - 1) * folded + 1
+    v = sample_inputs(kernel, robot, np.random.default_rng(5))
+    outs, res = run_compiled(ck, v, image=img)
+    assert res.halt_reason == isa.HaltReason.HALT and res.cycles == ck.cycles
+    exp = expected_bits(ck, v)
+    assert all(list(outs[k]) == list(exp[k]) for k in outs)
+
+
+@pytest.mark.slow
+def test_rtl_core_with_folded_cordic_equals_the_iss(folded):
+    from rtl.cordic import Cordic
+    unit = Cordic(FMT)
+    unit._MustUse__silence = True                 # built for its parameters only
+    assert unit.interval == folded and unit.stages * folded == unit.P.N // 2
+    image = assemble_text(program(folded), "p.uasm", ucode_depth=64, dmem_depth=16)
+    ref = ISS(image).run()
+    (out,) = engines.run_batch_amaranth([engines.HarnessJob(image)])
+    assert out.state() == ref.state()
