@@ -54,7 +54,8 @@ def test_diagnostic_render_has_caret():
     text = str(exc.value)
     first = text.splitlines()[:3]
     early = isa.latency("fmul") - 1
-    assert first[0].startswith(f"prog.uasm:2:17: error: f1 is read {early} cycles before the result of 'mul' at prog.uasm:1")
+    assert first[0].startswith(f"prog.uasm:2:17: error: f1 is read {early} cycles before the result of 'mul' "
+                               "at prog.uasm:1")
     assert first[1] == "        add f4, f1, f1"
     assert first[2] == " " * 16 + "^"
 

@@ -70,6 +70,9 @@ def test_latency_bounds_of_the_issues():
     bounds = {"fadd": (7, 7), "fmul": (7, 8), "fcvt": (5, 5), "fcmp": (2, 2), "fdiv": (19, 34), "cordic": (32, 60)}
     for unit, (b32, b64) in bounds.items():
         assert isa.latency(unit, "binary32") <= b32 and isa.latency(unit, "binary64") <= b64
+    for unit in ("fadd", "fmul", "fcvt", "fcmp", "cordic"):       # fully pipelined by default
+        assert isa.UNITS[unit].pipelined and isa.issue_interval(unit) == 1
+    assert isa.issue_rules("binary32") == {"fdiv": isa.latency("fdiv", "binary32")}
     for unit in ("fadd", "fmul", "fcvt", "fcmp", "cordic"):
         assert isa.UNITS[unit].pipelined and isa.issue_interval(unit) == 1
 

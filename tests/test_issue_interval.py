@@ -84,6 +84,19 @@ def test_iss_refuses_a_too_early_issue_and_agrees_when_spaced(monkeypatch, folde
     assert got.state() == want.state() and got.halt_reason == isa.HaltReason.HALT
 
 
+def test_random_programs_keep_the_interval(folded):
+    """The random-program generator spaces CORDIC operations: its programs assemble (the checker
+    accepts them) and run on the ISS without an IssueFault."""
+    from microasm import randprog
+    cordic = {o.op for o in isa.OPS if o.unit == "cordic"}
+    issued = 0
+    for seed in range(12):
+        _text, img = randprog.generate_image(seed)
+        issued += sum(isa.decode(w)["x_op"] in cordic for w in img.ucode)
+        assert ISS(img).run().halt_reason is not None
+    assert issued > 12
+
+
 @pytest.mark.parametrize("kernel", ["fk", "jacobian"])
 def test_scheduler_spaces_cordic_operations(folded, kernel):
     robot = load_robot("puma560")
