@@ -36,7 +36,7 @@ class Effects:
         self.writes = []      # (reg, port, latency, field, mnemonic)
         self.fcc_write = None  # (latency, mnemonic)
         self.fcc_read = False
-        self.busy = None      # (unit, interval, mnemonic) when a unit with an issue interval > 1 issues
+        self.busy = []        # (unit, interval, op field) per unit issued whose issue interval is > 1
         self.reserved = []    # (field, value)
         self.alu_ar = None
         self.post_ar = None
@@ -73,7 +73,7 @@ def decode_effects(word, fmt):
         if info.dests == 2:
             e.writes.append((f[f"{p}_d2"], WritePort.C2, L, f"{p}_d2", info.mnemonic))
         if info.unit in rules:
-            e.busy = (info.unit, rules[info.unit], info.mnemonic)
+            e.busy.append((info.unit, rules[info.unit], opfield))
     mop = f["mem_op"]
     if mop == MemOp.LD:
         e.writes.append((f["mem_r"], WritePort.L, isa.latency("load", fname), "mem_r", "ld"))
@@ -331,10 +331,10 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                 if r == _FCC:
                     report(a, "sq_cond", "error", f"fcc is read {rem} cycle{'s' if rem != 1 else ''} before the "
                            f"compare at {_loc(infos, prod)} writes it")
-        if e.busy is not None:
-            for unit, rem, prod in busy:
-                if unit == e.busy[0]:
-                    report(a, "x_op", "error", _busy_text(unit, e.busy[1], rem, _loc(infos, prod)))
+        for unit, interval, opfield in e.busy:
+            for u, rem, prod in busy:
+                if u == unit:
+                    report(a, opfield, "error", _busy_text(unit, interval, rem, _loc(infos, prod)))
         new = []
         for reg, port, L, fld, _m in e.writes:
             for (r, p2, rem, prod, pf) in pend:
@@ -360,8 +360,8 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                     report(a, None, "warning", f"fcc is written out of order (the compare at "
                            f"{_loc(infos, prod)} lands later)")
         busy_out = {u: (rem, prod) for u, rem, prod in busy}
-        if e.busy is not None:
-            busy_out[e.busy[0]] = (e.busy[1], a)
+        for unit, interval, _opfield in e.busy:
+            busy_out[unit] = (interval, a)
         for b, adv in succ(a):
             if not 0 <= b < n:
                 continue

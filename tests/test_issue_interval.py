@@ -66,6 +66,19 @@ def test_checker_rejects_a_too_early_cordic_issue(folded):
     assemble_text(program(folded), "p.uasm")                 # the interval apart: legal
 
 
+def test_the_rule_holds_for_any_unit(monkeypatch):
+    """Not only the x slot: a multiplier with interval 3 (a patched ISA) is checked the same way."""
+    set_interval(monkeypatch, "fmul", 3)
+    text = "        mul f1, f2, f3\n        nop\n        mul f4, f2, f3\n        halt\n"
+    with pytest.raises(SourceError) as exc:
+        assemble_text(text, "p.uasm")
+    (err,) = exc.value.diagnostics
+    assert err.line == 3 and err.col == 9 and "the fmul unit is busy for 1 more cycle" in err.text
+    with pytest.raises(IssueFault, match="fmul issued at pc=2"):
+        ISS(assemble_text(text, "p.uasm", check=False)).run()
+    assemble_text(text.replace("nop", "nop\n        nop", 1), "p.uasm")
+
+
 def test_checker_follows_the_interval_around_a_loop(folded):
     text = "        loop 3, end\nend:    sin f2, f1\n        halt\n"
     with pytest.raises(SourceError, match="the cordic unit is busy"):
