@@ -48,6 +48,16 @@ def test_inline_expectations(path):
         assert not got
 
 
+def test_host_state_entries_keep_the_timing_rules():
+    """The assembler checks the paths from the default entry only; the host enters
+    tests/asm/host_state.uasm at other labels too, so check from each of them."""
+    from microasm.checker import check_program
+    img = assemble_file(ASM / "host_state.uasm")
+    for entry in ("init", "step", "peek", "spin", "bad"):
+        start = img.symbols[entry].address
+        assert not check_program(img.ucode, img.infos, img.fmt, start, img.ucode_depth), entry
+
+
 def test_diagnostic_render_has_caret():
     with pytest.raises(SourceError) as exc:
         assemble_text("        mul f1, f2, f3\n        add f4, f1, f1\n        halt\n", "prog.uasm")

@@ -38,7 +38,7 @@ def test_asm_error_writes_nothing(tmp_path):
     src.write_text("        mul f1, f2, f3\n        add f4, f1, f1\n        halt\n")
     p = run_cli("asm", src, "-o", tmp_path / "bad.hex")
     assert p.returncode == 2
-    assert p.stderr.startswith(f"{src}:2:17: error: f1 is read 3 cycles before")
+    assert p.stderr.startswith(f"{src}:2:17: error: f1 is read {isa.latency('fmul') - 1} cycles before")
     assert "Traceback" not in p.stderr
     assert "        add f4, f1, f1\n" + " " * 16 + "^" in p.stderr
     assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.uasm"]
