@@ -76,6 +76,8 @@ def register(sub):
     a("--wn", type=_floats(6), default=(20.0,) * 6, metavar="W[,..]",
       help="prescribed natural frequency in rad/s, one or six (default 20)")
     a("--no-feedforward", dest="feedforward", action="store_false", help="no desired-acceleration feedforward")
+    a("--no-midpoint", dest="midpoint", action="store_false",
+      help="prescribed: evaluate M, C, g and q' at the sample instead of the middle of the torque's hold")
     a("--velocity-loop", type=float, default=0.0, metavar="BW",
       help="joint velocity loop bandwidth in 1/s (default off)")
     a("--step", type=_floats(3), default=(0.05, 0.0, 0.0), metavar="DX,DY,DZ",
@@ -108,7 +110,8 @@ def _config(args):
     return LoopConfig(robot=args.robot, controller=args.controller, engine=args.engine, fmt=args.fmt,
                       period=args.period, k=args.k, clock_mhz=args.clock_mhz, duration=args.duration,
                       trajectory=args.trajectory, timing=args.timing, frame=args.frame, zeta=args.zeta,
-                      wn=args.wn, feedforward=args.feedforward, velocity_loop=args.velocity_loop,
+                      wn=args.wn, feedforward=args.feedforward, midpoint=args.midpoint,
+                      velocity_loop=args.velocity_loop,
                       step=args.step, step_angle=args.step_angle, step_axis=args.step_axis,
                       move_time=args.move_time, radius=args.radius, circle_period=args.circle_period,
                       payload=args.payload, friction=friction, motor=friction, tau_limit=args.tau_limit,

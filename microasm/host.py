@@ -215,6 +215,20 @@ def _encode_op(op):
     raise ValueError(f"unknown bus operation {kind!r}")
 
 
+def _is_error(line: str) -> bool:
+    """An error answer is "e MESSAGE"; a read's answer may start with the hex digit e too ("e0b",
+    or a burst "e 1f"), but consists of hex numbers only."""
+    words = line.split()
+    if not words or words[0] != "e" or len(words) == 1:
+        return False
+    try:
+        for w in words[1:]:
+            int(w, 16)
+    except ValueError:
+        return True
+    return False
+
+
 class LineTransport(BusTransport):
     """The line protocol of ``rtl/sim/rap_host.cpp`` over a pair of file descriptors (``rfd`` to
     read the answers from, ``wfd`` to write the commands to): a pipe, a socket, or a serial port
@@ -233,7 +247,7 @@ class LineTransport(BusTransport):
         asked = [op for op in ops if _answers(op)]
         out = []
         for op, line in zip(asked, self._exchange(text.encode(), len(asked))):
-            if line.startswith("e"):
+            if _is_error(line):
                 self._fail(f"rejected a command: {line[1:].strip()}")
             if op[0] == "r":
                 out.append(int(line, 16))

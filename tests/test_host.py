@@ -351,5 +351,9 @@ def test_transport_operations():
         t.write_burst(base | (5 << 1), 2, [7, 8, 9])
         assert t.read_burst(base | (4 << 1), 2, 5) == [0, 7, 8, 9, 0]
         assert t.run(10) == (False, 10)          # never started: not done
+        # answers that begin with the hex digit e are numbers, not the harness's "e MESSAGE"
+        t.write_burst(base | (5 << 1), 2, [0xE0B, 0xE, 0x1F])
+        assert t.read(base | (5 << 1)) == 0xE0B
+        assert t.read_burst(base | (6 << 1), 2, 2) == [0xE, 0x1F]
     finally:
         t.close()

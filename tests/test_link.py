@@ -45,7 +45,8 @@ def params(p, rng):
     m = p.robot.m
     vals = {"A": rng.uniform(20, 60, m), "B": rng.uniform(8, 15, m), "Fd": rng.uniform(-5, 5, 6),
             "Rc": ref.R_from_rpy(rng.uniform(-1, 1, 3)), "S": rng.integers(0, 2, 6).astype(float),
-            "E": rng.uniform(500, 2000, 6), "dt": 1e-3, "w_p": rng.uniform(1, 10, m), "w_v": rng.uniform(0.5, 2, m)}
+            "E": rng.uniform(500, 2000, 6), "dt": 1e-3, "w_p": rng.uniform(1, 10, m), "w_v": rng.uniform(0.5, 2, m),
+            "h_tau": rng.uniform(1e-3, 3e-3), "h_le": rng.uniform(1e-3, 1e-2)}
     for k in p.params:
         vals.setdefault(k, rng.uniform(0.1, 5))
     return {k: np.ravel(vals[k]) for k in p.params}
@@ -112,7 +113,7 @@ def run_sequence(controller, rname, fmt):
 
 def test_le_terms_stay_in_memory():
     """The period entry reads M, C, g where refresh wrote them: no host round trip, and a stale
-    refresh (k > 1) gives the torque of the old terms."""
+    refresh (k > 1) gives the torque of the old terms (those of q + h_le q', option midpoint)."""
     rb = load_robot("planar2")
     p = build("prescribed", rb, k=3)
     assert p.calls(0) == ["period_refresh"] and p.calls(1) == p.calls(2) == ["period"] and p.calls(3) == p.calls(0)
@@ -121,13 +122,14 @@ def test_le_terms_stay_in_memory():
     assert {"M", "C", "g"} <= set(period.reads) and not {"M", "C", "g"} & set(p.inputs)
     rng = np.random.default_rng(3)
     v0, v1 = period_inputs(p, rng), period_inputs(p, rng)
+    gains = params(p, rng)
     with Session(p.image, engine="iss") as s:
-        for k, val in params(p, rng).items():
+        for k, val in gains.items():
             s.write(p.params[k][0], val)
-        s.call("refresh", inputs={p.inputs["q"][0]: v0["q"]})
+        s.call("refresh", inputs={p.inputs["q"][0]: v0["q"], p.inputs["qd"][0]: v0["qd"]})
         s.call("period", inputs={p.inputs[k][0]: np.ravel(x) for k, x in v1.items()})
         M = s.read("v_M").reshape(2, 2)
-    want = ref.le_terms(rb, v0["q"])["M"]
+    want = ref.le_terms(rb, v0["q"] + gains["h_le"] * v0["qd"])["M"]
     assert np.max(np.abs(M - want)) <= 1024 * U32 * np.max(np.abs(want))
     assert not np.allclose(want, ref.le_terms(rb, v1["q"])["M"])        # the terms of v0, not of v1
 
@@ -218,7 +220,7 @@ def test_program_options_and_errors():
     with pytest.raises(ProgramError, match="option frame"):
         build("prescribed", rb, frame="world")
     p = build("prescribed", load_robot("planar2"), feedforward=False)
-    assert "xdd_ff" not in p.inputs and p.options == {"feedforward": False, "frame": "base"}
+    assert "xdd_ff" not in p.inputs and p.options == {"feedforward": False, "frame": "base", "midpoint": True}
     assert set(OPTIONS) == set(CONTROLLERS)
 
 

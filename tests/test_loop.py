@@ -101,21 +101,31 @@ def test_trajectory_checks(puma):
 # ---- controller and short runs -------------------------------------------------------------
 
 def test_reference_prescribed_is_eq_21(puma):
-    cfg = LoopConfig()
     q0 = np.array(START_POSES["PUMA 560"])
-    ctrl = ReferenceController(cfg, puma, range(6), q0, np.eye(3))
     rng = np.random.default_rng(3)
     q, qd = q0 + rng.normal(0, 0.05, 6), rng.normal(0, 0.3, 6)
     Td = ref.fk(puma, q0)["T"]
     vd, ad = rng.normal(0, 0.1, 6), rng.normal(0, 0.1, 6)
-    out = ctrl.period(0, Sense(0.0, q, qd, Td, vd, ad, np.zeros(6)))
+    s = Sense(0.0, q, qd, Td, vd, ad, np.zeros(6))
     A, B = np.full(6, 400.0), np.full(6, 28.0)
-    want = ref.controller(puma, q, qd, Td, vd, A, B, ad)["qdd"]
-    assert np.allclose(out.qdd, want, rtol=1e-10, atol=1e-10)
-    assert np.allclose(out.tau, ref.rnea(puma, q, qd, want)["tau"], atol=1e-9)
+    law = ref.controller(puma, q, qd, Td, vd, A, B, ad)
+    want = law["qdd"]
+    # the model at the sample (midpoint off): eq. 21-22 and the RNEA torque of that q''
+    plain = ReferenceController(LoopConfig(midpoint=False), puma, range(6), q0, np.eye(3)).period(0, s)
+    assert np.allclose(plain.qdd, want, rtol=1e-10, atol=1e-10)
+    assert np.allclose(plain.tau, ref.rnea(puma, q, qd, want)["tau"], atol=1e-9)
+    # option midpoint (default): J, J' q' and the dynamics at the state predicted to the middle of
+    # the held period with the sample's q''; the same commanded Cartesian acceleration
+    cfg = LoopConfig()
+    out = ReferenceController(cfg, puma, range(6), q0, np.eye(3)).period(0, s)
+    h = cfg.period / 2
+    jac = ref.jacobian(puma, q + h * qd + h * h / 2 * want, qd + h * want)
+    mid = ref.solve_acceleration(jac["J"], law["xdd"] - jac["Jdot_qd"])[0]
+    assert np.allclose(out.qdd, mid, rtol=1e-10, atol=1e-10) and not np.allclose(mid, want, atol=1e-3)
+    assert np.allclose(out.tau, ref.rnea(puma, q + h * qd, qd + h * mid, mid)["tau"], atol=1e-9)
     # the tool-frame law equals the base-frame one for isotropic gains
-    tool = ReferenceController(LoopConfig(frame="tool"), puma, range(6), q0, np.eye(3))
-    assert np.allclose(tool.period(0, Sense(0.0, q, qd, Td, vd, ad, np.zeros(6))).qdd, want, atol=1e-9)
+    tool = ReferenceController(LoopConfig(frame="tool", midpoint=False), puma, range(6), q0, np.eye(3))
+    assert np.allclose(tool.period(0, s).qdd, want, atol=1e-9)
 
 
 def test_short_step_matches_sampled_model():

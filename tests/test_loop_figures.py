@@ -2,7 +2,8 @@
 
 * prescribed dynamics, three gain sets (zeta 0.4 to 1.0): measured zeta, wn of every Cartesian axis
   within 0.5 % of the exact ZOH discretisation, within 3 % of the continuous prescription at
-  t_p = 2.2 ms and 1.2 % at 1 ms; cross-axis coupling of a 5 cm step below 0.1 % of the step;
+  t_p = 2.2 ms and 1.2 % at 1 ms; cross-axis coupling of a 5 cm step (and of a 0.05 rad step) below
+  0.1 % of the step on every other axis at 2.2 ms, on the same three gain sets;
 * the binary32 loop on the ISS within 1e-6 m / 1e-6 rad of the float64 loop over 1,000 periods;
   ISS and Verilator identical torque bits and cycle counts every period;
 * Seraji on a circle: RMS error of the last second below half the first; after a +2 kg payload
@@ -19,7 +20,7 @@ import pytest
 
 from golden import robot as ref
 from golden.robots import load_robot
-from microasm.loop import LoopConfig, run
+from microasm.loop import AXES, LoopConfig, run
 from microasm.loop.config import START_POSES
 
 pytestmark = pytest.mark.slow
@@ -50,29 +51,56 @@ def test_prescribed_dynamics_every_axis(zeta, wn, period):
         assert abs(i["wn_fit"] / wn - 1) < CONTINUOUS_TOL[period], (axis, i)
 
 
+COUPLING = 1e-3          # the issue's bound: cross-axis coupling below 0.1 % of the step
+STEP = 0.05              # 5 cm; the orientation step is 0.05 rad
+
+
+def _base_axis(axis):
+    """The tool-frame rotation axis whose base-frame direction is base axis ``axis``."""
+    R0 = ref.fk(load_robot("puma560"), START_POSES["PUMA 560"])["T"][:3, :3]
+    return tuple(R0.T @ np.eye(3)[axis])
+
+
+def _coupling(res, moved):
+    """Largest excursion of every other axis over the run, as a fraction of the step: metres and
+    radians alike against the step (a tilt in rad against a step in m is the tilt times a 1 m lever
+    arm, docs/loop.md)."""
+    return {AXES[r]: float(np.max(np.abs(res.e[:, r]))) / STEP for r in range(6) if r != moved}
+
+
+@pytest.mark.parametrize("zeta, wn", GAIN_SETS)
 @pytest.mark.parametrize("axis", [0, 1, 2])
-def test_cross_axis_coupling_of_a_5cm_step(axis):
+def test_cross_axis_coupling_of_a_5cm_step(axis, zeta, wn):
+    """A 5 cm step on one base axis at t_p = 2.2 ms: the other position axes and all three
+    orientation axes stay below 0.1 % of the step."""
     step = [0.0, 0.0, 0.0]
-    step[axis] = 0.05
-    res = run(LoopConfig(duration=0.4, step=tuple(step)), progress=False)
-    others = [r for r in range(3) if r != axis]
-    coupling = np.max(np.abs(res.e[:, others])) / 0.05
-    assert coupling < 1e-3, coupling
+    step[axis] = STEP
+    res = run(LoopConfig(duration=0.4, period=2.2e-3, zeta=(zeta,) * 6, wn=(wn,) * 6, step=tuple(step)),
+              progress=False)
+    assert max(_coupling(res, axis).values()) < COUPLING, _coupling(res, axis)
 
 
-@pytest.mark.parametrize("axis", [0, 2])
-def test_orientation_coupling_of_a_5cm_step_is_a_sampling_effect(axis):
-    """A position step also tilts the tool a little (J' q' and M change within the held period):
-    first order in t_p.  At 2.2 ms it reaches 1e-4 rad for a 5 cm step (0.2 % taken as rad per metre);
-    at 1 ms it is below 0.1 % of the step."""
-    step = [0.0, 0.0, 0.0]
-    step[axis] = 0.05
+@pytest.mark.parametrize("zeta, wn", GAIN_SETS)
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_cross_axis_coupling_of_an_orientation_step(axis, zeta, wn):
+    """A 0.05 rad step about one base axis at t_p = 2.2 ms: the position axes (m against the step in
+    rad) and the other orientation axes stay below 0.1 % of the step."""
+    res = run(LoopConfig(duration=0.4, period=2.2e-3, zeta=(zeta,) * 6, wn=(wn,) * 6, step=(0.0, 0.0, 0.0),
+                         step_angle=STEP, step_axis=_base_axis(axis)), progress=False)
+    assert max(_coupling(res, 3 + axis).values()) < COUPLING, _coupling(res, 3 + axis)
+
+
+def test_tilt_without_the_midpoint_option_is_first_order_in_t_p():
+    """With the model at the sample (``midpoint=False``) the torque held over the period drives the
+    arm with M, C, g, J and J' q' of the period's start: the tool tilts, about proportionally to t_p,
+    above the bound at 2.2 ms; the midpoint prediction removes that first-order term."""
     tilt = {}
     for period in (2.2e-3, 1e-3):
-        res = run(LoopConfig(duration=0.4, period=period, step=tuple(step)), progress=False)
-        tilt[period] = np.max(np.abs(res.e[:, 3:]))
-    assert tilt[1e-3] < 1e-3 * 0.05, tilt
-    assert 1.8 < tilt[2.2e-3] / tilt[1e-3] < 2.6, tilt        # proportional to t_p
+        for midpoint in (False, True):
+            res = run(LoopConfig(duration=0.4, period=period, midpoint=midpoint), progress=False)
+            tilt[period, midpoint] = float(np.max(np.abs(res.e[:, 3:])))
+    assert tilt[2.2e-3, False] > COUPLING * STEP > 10 * tilt[2.2e-3, True], tilt
+    assert 1.8 < tilt[2.2e-3, False] / tilt[1e-3, False] < 2.6, tilt        # ~ proportional to t_p
 
 
 def _same_loop(engine, periods=1000):

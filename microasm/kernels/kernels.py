@@ -56,7 +56,8 @@ def input_shapes(robot, name):
     shapes = {"q": (n,), "qd": (n,), "qdd": (n,), "Td": (4, 4), "vd": (m,), "A": (m,), "B": (m,),
               "xdd_ff": (m,), "M": (n, n), "C": (n, n, n), "g": (n,), "F": (6,), "Fd": (6,), "Rc": (3, 3),
               "S": (6,), "E": (6,), "R": (m,), "Rd": (m,), "Rdd": (m,), "X": (m,), "Xd": (m,), "dt": (),
-              "w_p": (m,), "w_v": (m,), "J": (m, n), "f0": (m,)}
+              "w_p": (m,), "w_v": (m,), "J": (m, n), "f0": (m,),
+              "h_tau": (), "h_le": ()}
     for k in ("Kp0", "Kv0", "C0", "B0", "A0"):
         shapes[k] = (m, m)
     for k in _SERAJI_GAINS:
@@ -221,19 +222,22 @@ def _k_rnea(robot, g, inp, opt):
     return {"tau": rs.rnea(robot, inp["q"], inp["qd"], inp["qdd"], g.ops)}
 
 
-def le_terms_traced(robot, g, q):
+def le_terms_traced(robot, g, q, wrt=None):
     """(M, C, g) over traced q: g = RNEA(q, 0, 0); M by the composite-rigid-body algorithm
     (:func:`golden.robot_scalar.mass_matrix`, exactly symmetric); C the Christoffel symbols of M,
     C_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i), by forward-mode differentiation of the traced
-    M with the seed 1/2 (so no multiplication by 1/2 is needed), exactly symmetric in (j, k)."""
+    M with the seed 1/2 (so no multiplication by 1/2 is needed), exactly symmetric in (j, k).
+    ``q`` may be an expression of the inputs ``wrt`` with dq/dwrt = I (a predicted q = q_in + h q'):
+    the derivatives are taken with respect to ``wrt`` (default ``q``, which must then be inputs)."""
     n = robot.n
     zero = [0.0] * n
+    wrt = q if wrt is None else wrt
     grav = rs.rnea(robot, q, zero, zero, g.ops)
     M = rs.mass_matrix(robot, q, g.ops)
     memo = {}
 
     def dM(i, j, k):          # derivatives on demand, so that each C entry follows its terms in trace order
-        return g.derivative(g.lift(M[i][j]), q[k], 0.5, memo)
+        return g.derivative(g.lift(M[i][j]), wrt[k], 0.5, memo)
     C = [[[None] * n for _ in range(n)] for _ in range(n)]
     # trace order: by the largest joint index involved (the order that gave the shortest schedules)
     entries = sorted(((i, j, k) for i in range(n) for j in range(n) for k in range(j, n)),

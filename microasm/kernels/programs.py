@@ -65,7 +65,7 @@ __all__ = ["CONTROLLERS", "OPTIONS", "ControlProgram", "ProgramError", "build", 
 CONTROLLERS = ("prescribed", "force", "seraji")
 # controller -> option -> (default, allowed values or a type)
 OPTIONS = {
-    "prescribed": {"feedforward": (True, bool), "frame": ("base", ("base", "tool"))},
+    "prescribed": {"feedforward": (True, bool), "frame": ("base", ("base", "tool")), "midpoint": (True, bool)},
     "force": {"feedforward": (False, bool), "contact": (True, bool)},
     "seraji": {"gains": (False, bool)},
 }
@@ -163,10 +163,23 @@ def _inputs(g, robot, names):
     return {k: g.input(k, shapes[k]) for k in names}
 
 
-def _refresh_graph(robot):
+def _predicted(x, xd, h):
+    """x + h x' (traced): a joint quantity predicted ``h`` seconds ahead."""
+    return [x[i] + h * xd[i] for i in range(len(x))]
+
+
+def _le_terms(robot, g, q, qd=None, h_le=None):
+    """M, C, g at q or, given the horizon ``h_le``, at q + h_le q' (the middle of the periods the
+    terms serve, see :func:`_accumulate`)."""
+    if h_le is None:
+        return le_terms_traced(robot, g, q)
+    return le_terms_traced(robot, g, _predicted(q, qd, h_le), wrt=q)
+
+
+def _refresh_graph(robot, midpoint=False):
     g = Graph()
-    q = g.input("q", (robot.n,))
-    M, C, gv = le_terms_traced(robot, g, q)
+    inp = _inputs(g, robot, ["q", "qd", "h_le"] if midpoint else ["q"])
+    M, C, gv = _le_terms(robot, g, inp["q"], inp.get("qd"), inp.get("h_le"))
     g.output("M", M)
     g.output("C", C)
     g.output("g", gv)
@@ -191,28 +204,52 @@ def _tool_frame_law(robot, g, inp):
     return {"qdd": qdd, "xdd": xdd, "xe": K.task_rows(robot, xe), "xde": K.task_rows(robot, xde_t)}
 
 
-def _accumulate(robot, g, q, qd, qdd, fused):
+def _midpoint_solve(robot, g, inp, xdd, qdd0):
+    """Option midpoint, kinematics: q'' again from J q'' = x''_cmd - J' q' with J and J' q' at the
+    state predicted to the middle of the torque's hold with the q'' of the sample, q + h q' +
+    h^2/2 q''_0 and q' + h q''_0 (h = h_tau), so that the Cartesian acceleration averaged over the
+    hold is x''_cmd to second order in t_p."""
+    q, qd, h = inp["q"], inp["qd"], inp["h_tau"]
+    half = h * h * 0.5
+    qm = [q[i] + h * qd[i] + half * qdd0[i] for i in range(robot.n)]
+    J, jdq = rs.jacobian(robot, qm, _predicted(qd, qdd0, h), g.ops)
+    return K.dls_solve(K.task_rows(robot, J), [xdd[k] - jdq[i] for k, i in enumerate(robot.task)])
+
+
+def _accumulate(robot, g, inp, qdd, fused, midpoint=False):
     """tau = M q'' + q'^T C q' + g with M, C, g read from memory, or (``fused``: the period that
-    refreshes them) traced from ``le_terms`` in the same schedule and stored for the later periods."""
+    refreshes them) traced from ``le_terms`` in the same schedule and stored for the later periods.
+
+    ``midpoint``: the torque is held while the arm moves, so the model is evaluated at the state
+    predicted to the middle of the interval it acts over (docs/loop.md): q' + h_tau q'' in the
+    velocity terms (h_tau = delay + t_p / 2) and M, C, g at q + h_le q' (h_le = delay + k t_p / 2,
+    the middle of the k periods they serve)."""
     n = robot.n
+    q, qd = inp["q"], inp["qd"]
     if fused:
-        M, C, gv = le_terms_traced(robot, g, q)
+        M, C, gv = _le_terms(robot, g, q, qd, inp["h_le"] if midpoint else None)
         for name, v in (("M", M), ("C", C), ("g", gv)):
             g.output(name, v)
     else:
         M, C, gv = g.input("M", (n, n)), g.input("C", (n, n, n)), g.input("g", (n,))
+    if midpoint:
+        qd = _predicted(qd, qdd, inp["h_tau"])
     return trace_kernel("le_accumulate", robot, g, {"M": M, "C": C, "g": gv, "qd": qd, "qdd": qdd})["tau"]
 
 
 def _prescribed_graph(robot, opts, fused=False):
     g = Graph()
     names = ["q", "qd", "Td", "vd", "A", "B"] + (["xdd_ff"] if opts["feedforward"] else [])
+    if opts["midpoint"]:
+        names += ["h_tau", "h_le"] if fused else ["h_tau"]
     inp = _inputs(g, robot, names)
     if opts["frame"] == "tool":
         c = _tool_frame_law(robot, g, inp)
     else:
         c = trace_kernel("controller", robot, g, inp)
-    tau = _accumulate(robot, g, inp["q"], inp["qd"], c["qdd"], fused)
+    if opts["midpoint"]:
+        c["qdd"] = _midpoint_solve(robot, g, inp, c["xdd"], c["qdd"])
+    tau = _accumulate(robot, g, inp, c["qdd"], fused, opts["midpoint"])
     for name, v in (("tau", tau), ("qdd", c["qdd"]), ("xe", c["xe"]), ("xde", c["xde"]), ("xdd", c["xdd"])):
         g.output(name, v)
     return g
@@ -230,7 +267,7 @@ def _force_graph(robot, opts, fused=False):
         J, jdq, _, _ = K._error_base(robot, g, inp["q"], inp["qd"], inp["Td"], inp["vd"])
         xdd = [xdd[i] + ff[i] for i in range(robot.m)]
         fl["qdd"] = K.dls_solve(J, [xdd[i] - jdq[i] for i in range(robot.m)])
-    tau = _accumulate(robot, g, inp["q"], inp["qd"], fl["qdd"], fused)
+    tau = _accumulate(robot, g, inp, fl["qdd"], fused)
     if opts["contact"]:
         J6, _ = rs.jacobian(robot, inp["q"], inp["qd"], g.ops)
         tau = [tau[i] + sum(J6[r][i] * inp["F"][r] for r in range(6)) for i in range(robot.n)]
@@ -264,7 +301,8 @@ def _seraji_graph(robot, opts):
 
 
 _ROLES = {   # controller -> (period graph builder, per-period inputs, parameters, state, has refresh)
-    "prescribed": (_prescribed_graph, ("q", "qd", "Td", "vd", "xdd_ff"), ("A", "B"), ("M", "C", "g"), True),
+    "prescribed": (_prescribed_graph, ("q", "qd", "Td", "vd", "xdd_ff"), ("A", "B", "h_tau", "h_le"), ("M", "C", "g"),
+                   True),
     "force": (_force_graph, ("q", "qd", "Td", "vd", "xdd_ff", "F"), ("Fd", "Rc", "S", "E", "A", "B"),
               ("M", "C", "g"), True),
     "seraji": (_seraji_graph, ("q", "qd", "Td", "R", "Rd", "Rdd"), ("w_p", "w_v") + SERAJI_SCALARS, SERAJI_STATE,
@@ -289,7 +327,8 @@ def build(controller, robot, fmt="binary32", k=1, **options) -> ControlProgram:
     outputs = [v for v in period.outputs if v not in state_names]
     return ControlProgram(controller=controller, robot=robot, fmt=fmt, k=k, options=opts, linked=linked,
                           entries={label: label for label in linked.entries}, inputs=table(inputs),
-                          params=table(param_names), outputs=table(outputs), state=table(state_names),
+                          params=table([v for v in param_names if v in var]), outputs=table(outputs),
+                          state=table(state_names),
                           cycles={label: e.cycles for label, e in linked.entries.items()})
 
 
@@ -300,10 +339,11 @@ def _linked(controller, robot, fmt, opts):
     builder, per_period, param_names, state_names, refresh = _ROLES[controller]
     specs = [EntrySpec("period", builder(robot, opts))]
     if refresh:
-        specs.append(EntrySpec("refresh", _refresh_graph(robot)))
+        specs.append(EntrySpec("refresh", _refresh_graph(robot, opts.get("midpoint", False))))
         specs.append(EntrySpec("period_refresh", builder(robot, opts, fused=True)))
     inputs = [v for v in per_period if v in specs[0].graph.inputs]
-    host = inputs + list(param_names) + (list(state_names) if controller == "seraji" else [])
+    used = {v for e in specs for v in e.graph.inputs}
+    host = inputs + [v for v in param_names if v in used] + (list(state_names) if controller == "seraji" else [])
     header = (f"control program {controller} for {robot.name} ({robot.source}), options {opts}",)
     try:
         return link(specs, host_written=host, fmt=fmt, header=header)
@@ -357,12 +397,14 @@ def _rot6(R, v):
 
 
 def _ref_refresh(p, v):
-    t = ref.le_terms(p.robot, v["q"])
+    q = v["q"] + v["h_le"] * v["qd"] if "h_le" in v else v["q"]       # option midpoint
+    t = ref.le_terms(p.robot, q)
     return {"M": t["M"], "C": t["C"], "g": t["g"]}
 
 
 def _ref_tau(v, qdd):
-    return v["M"] @ qdd + np.einsum("ijk,j,k->i", v["C"], v["qd"], v["qd"]) + v["g"]
+    qd = v["qd"] + v["h_tau"] * qdd if "h_tau" in v else v["qd"]     # option midpoint
+    return v["M"] @ qdd + np.einsum("ijk,j,k->i", v["C"], qd, qd) + v["g"]
 
 
 def _ref_tool_frame(rb, v):
@@ -392,6 +434,10 @@ def _ref_prescribed(p, v):
     if "xdd_ff" in v:
         xdd = xdd + v["xdd_ff"]
     qdd = damped_solve(jac["J"], xdd - jac["Jdot_qd"])
+    if "h_tau" in v:                  # option midpoint: J, J' q' at the predicted state
+        h = v["h_tau"]
+        jac = ref.jacobian(rb, v["q"] + h * v["qd"] + 0.5 * h * h * qdd, v["qd"] + h * qdd)
+        qdd = damped_solve(jac["J"], xdd - jac["Jdot_qd"])
     return {"tau": _ref_tau(v, qdd), "qdd": qdd, "xe": xe, "xde": xde, "xdd": xdd}
 
 

@@ -70,6 +70,7 @@ class LoopConfig:
     zeta: tuple = (0.7,) * 6
     wn: tuple = (20.0,) * 6
     feedforward: bool = True
+    midpoint: bool = True               # prescribed: model at the state predicted to the hold's middle
     velocity_loop: float = 0.0          # joint velocity-loop bandwidth (1/s); 0 = off
     step: tuple = (0.05, 0.0, 0.0)      # m, base frame
     step_angle: float = 0.0             # rad

@@ -104,6 +104,7 @@ class _Common:
         self.cfg, self.robot, self.rows, self.R0 = cfg, robot, list(rows), R0
         self.A, self.B = gains(cfg)
         self.T = cfg.period
+        self.midpoint = cfg.midpoint and cfg.controller == "prescribed"
         self.kv = None
         if cfg.velocity_loop:
             if cfg.controller == "seraji":
@@ -111,6 +112,12 @@ class _Common:
             M = np.asarray(rs.mass_matrix(robot, list(q0)))
             self.kv = cfg.velocity_loop * np.diag(M)
             self.qd_ref = None
+
+    def horizons(self, delay: float) -> dict:
+        """The prediction horizons of option ``midpoint`` for a torque applied ``delay`` s after the
+        sample and held one period: h_tau = delay + t_p / 2 for q' in the velocity terms, h_le = delay
+        + k t_p / 2 for M, C, g (the middle of the k periods they serve)."""
+        return {"h_tau": delay + 0.5 * self.T, "h_le": delay + 0.5 * self.cfg.k * self.T}
 
     def velocity_loop(self, out: Output, qd) -> Output:
         """tau += Kv (q'_ref - q'), q'_ref the integral of the commanded q'' (RAP paper, Fig. 1)."""
@@ -138,12 +145,16 @@ class ReferenceController(_Common):
             self.S, self.E, self.Fd = f["S"], f["E"], f["Fd"]
 
     def _torque(self, n, q, qd, qdd):
-        """LE torque; with k = 1 the terms are those of this very sample, i.e. RNEA."""
+        """LE torque; with k = 1 the terms are those of this very sample, i.e. RNEA.  With option
+        ``midpoint`` (the torque acts at the sample here: no delay) M, C, g are those of
+        q + h_le q' and the velocity terms use q' + h_tau q''."""
+        h = self.horizons(0.0) if self.midpoint else {"h_tau": 0.0, "h_le": 0.0}
+        qd_m = qd + h["h_tau"] * qdd
         if self.cfg.k == 1:
-            return np.asarray(rs.rnea(self.robot, list(q), list(qd), list(qdd)))
+            return np.asarray(rs.rnea(self.robot, list(q + h["h_le"] * qd), list(qd_m), list(qdd)))
         if n % self.cfg.k == 0 or self.le is None:
-            self.le = ref.le_terms(self.robot, q)
-        return ref.le_accumulate(self.le["M"], self.le["C"], self.le["g"], qd, qdd)["tau"]
+            self.le = ref.le_terms(self.robot, q + h["h_le"] * qd)
+        return ref.le_accumulate(self.le["M"], self.le["C"], self.le["g"], qd_m, qdd)["tau"]
 
     def _prescribed_qdd(self, s: Sense):
         T34, _ = rs.fk(self.robot, list(s.q))
@@ -160,6 +171,11 @@ class ReferenceController(_Common):
             xdd = xdd + s.ad
         r = self.rows
         qdd, _, lam2 = ref.solve_acceleration(J[r], (xdd - jdq)[r])
+        if self.midpoint:             # J, J' q' at the state predicted to the middle of the hold
+            h = self.horizons(0.0)["h_tau"]
+            J, jdq = (np.asarray(v) for v in rs.jacobian(self.robot, list(s.q + h * s.qd + 0.5 * h * h * qdd),
+                                                          list(s.qd + h * qdd)))
+            qdd, _, lam2 = ref.solve_acceleration(J[r], (xdd - jdq)[r])
         return qdd, J, {"lambda2": lam2}
 
     def period(self, n: int, s: Sense) -> Output:
@@ -205,7 +221,7 @@ class SessionController(_Common):
     def __init__(self, cfg, robot, rows, q0, R0):
         super().__init__(cfg, robot, rows, q0, R0)
         from microasm.kernels import programs
-        opts = {"prescribed": {"feedforward": cfg.feedforward, "frame": cfg.frame},
+        opts = {"prescribed": {"feedforward": cfg.feedforward, "frame": cfg.frame, "midpoint": cfg.midpoint},
                 "force": {"feedforward": cfg.feedforward, "contact": True},
                 "seraji": {"gains": True}}[cfg.controller]
         try:
@@ -231,6 +247,8 @@ class SessionController(_Common):
     def _write_once(self, cfg, robot, q0):
         r = self.rows
         values = {"A": self.A[r], "B": self.B[r]}
+        if self.midpoint:
+            values.update(self.horizons(self._delay()))
         if cfg.controller == "force":
             values.update(force_parameters(cfg))
         if cfg.controller == "seraji":
@@ -242,6 +260,13 @@ class SessionController(_Common):
                 self.session.write(sym, np.broadcast_to(np.asarray(values[name], dtype=np.float64), shape).ravel())
             elif name in self.prog.params:
                 raise LoopError(f"the {cfg.controller} program wants a parameter '{name}' the loop does not know")
+
+    def _delay(self) -> float:
+        """When the torque is applied after the sample: one period (timing ``next``) or the
+        worst-case cycles of a period at the clock."""
+        if self.cfg.timing == "next":
+            return self.T
+        return self.prog.worst_case_cycles / (self.cfg.clock_mhz * 1e6)
 
     @property
     def worst_case_cycles(self):
