@@ -13,7 +13,13 @@
   in the end-effector frame as eq. 9-11 form it, the gains on its task rows).  The base frame is the
   default because the trajectories, the gains and the measured responses are all per base axis:
   with the tool frame the gain matrix seen from the base rotates with the tool, and a non-isotropic
-  A or B couples the base axes.
+  A or B couples the base axes.  ``midpoint`` (default True): the torque is held over the period
+  while the arm moves, so the model is evaluated at the state predicted to the middle of that hold:
+  J and J' q' at q + h q' + h^2/2 q''_0, q' + h q''_0 (q''_0 the solve at the sample, then solved
+  again), the velocity terms of the torque at q' + h q'', M, C, g at q + h_le q'; the horizons
+  ``h_tau`` = h (delay + t_p / 2) and ``h_le`` (delay + k t_p / 2) are parameters.  The error is
+  still that of the sample, so the prescribed (sampled) dynamics are unchanged; the cross-axis
+  coupling of a step drops from first to second order in t_p (docs/loop.md).
 * ``force`` — the force/compliance loop (eq. 23-28) with the same torque and refresh, plus the
   contact wrench J^T F (option ``contact``, default True: so the force settles to F_d with the
   prescribed compliance dynamics instead of being resisted by the arm's inertia).
