@@ -75,9 +75,15 @@ def test_program_sequence_binary64(controller):
     run_sequence(controller, "planar2", "binary64")
 
 
-def run_sequence(controller, rname, fmt):
+def test_program_sequence_without_midpoint():
+    """Option midpoint off: the model at the sample (no h_tau, h_le parameters)."""
+    p = run_sequence("prescribed", "planar3", "binary32", midpoint=False)
+    assert set(p.params) == {"A", "B"}
+
+
+def run_sequence(controller, rname, fmt, **options):
     rb = load_robot(rname)
-    p = build(controller, rb, fmt=fmt, k=2)
+    p = build(controller, rb, fmt=fmt, k=2, **options)
     assert set(p.entries) == ({"period", "refresh", "period_refresh"} if controller != "seraji" else {"period"})
     assert not p.image.warnings
     for label in p.entries.values():
@@ -109,6 +115,7 @@ def run_sequence(controller, rname, fmt):
                 err = float(np.max(np.abs(r.outputs[sym] - f.outputs[sym])))
                 assert err <= tol, f"period {i}: {name} error {err:.3g} > {tol:.3g}"
             q = v["q"] + 0.01 * v["qd"]         # the next period near this one (M, C, g one period old)
+    return p
 
 
 def test_le_terms_stay_in_memory():
