@@ -77,7 +77,8 @@ def register(sub):
       help="prescribed natural frequency in rad/s, one or six (default 20)")
     a("--no-feedforward", dest="feedforward", action="store_false", help="no desired-acceleration feedforward")
     a("--no-midpoint", dest="midpoint", action="store_false",
-      help="prescribed: evaluate M, C, g and q' at the sample instead of the middle of the torque's hold")
+      help="prescribed: the model (J, J' q', M, C, g, q') at the sample, not at the state predicted "
+           "to the middle of the torque's hold")
     a("--velocity-loop", type=float, default=0.0, metavar="BW",
       help="joint velocity loop bandwidth in 1/s (default off)")
     a("--step", type=_floats(3), default=(0.05, 0.0, 0.0), metavar="DX,DY,DZ",

@@ -190,6 +190,15 @@ def test_cli_json_and_plot(tmp_path, capsys):
     assert png.stat().st_size > 10_000
 
 
+def test_cli_no_midpoint(capsys):
+    """--no-midpoint: the model at the sample; the 5 cm x step then tilts the tool (ry) more."""
+    rms = {}
+    for flag in ([], ["--no-midpoint"]):
+        assert main(["loop", "--quiet", "--duration", "0.1", "--json"] + flag) == 0
+        rms[bool(flag)] = json.loads(capsys.readouterr().out)["axes"]["ry"]["rms"]
+    assert rms[True] > 10 * rms[False], rms
+
+
 def test_cli_text_summary(capsys):
     assert main(["loop", "--quiet", "--duration", "0.05", "--robot", "planar2", "--step", "0.03,0.02,0"]) == 0
     out = capsys.readouterr().out
