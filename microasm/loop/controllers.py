@@ -113,11 +113,16 @@ class _Common:
             self.kv = cfg.velocity_loop * np.diag(M)
             self.qd_ref = None
 
-    def horizons(self, delay: float) -> dict:
-        """The prediction horizons of option ``midpoint`` for a torque applied ``delay`` s after the
-        sample and held one period: h_tau = delay + t_p / 2 for q' in the velocity terms, h_le = delay
-        + k t_p / 2 for M, C, g (the middle of the k periods they serve)."""
-        return {"h_tau": delay + 0.5 * self.T, "h_le": delay + 0.5 * self.cfg.k * self.T}
+    def horizons(self, cycles=None) -> dict:
+        """The prediction horizons of option ``midpoint`` for a torque applied d seconds after the
+        sample (one period with timing ``next``, else ``cycles`` at the clock, 0 without a cycle
+        count) and held one period: h_tau = d + t_p / 2 for J, J' q' and q' in the velocity terms,
+        h_le = d + k t_p / 2 for M, C, g (the middle of the k periods they serve)."""
+        if self.cfg.timing == "next":
+            d = self.T
+        else:
+            d = 0.0 if cycles is None else cycles / (self.cfg.clock_mhz * 1e6)
+        return {"h_tau": d + 0.5 * self.T, "h_le": d + 0.5 * self.cfg.k * self.T}
 
     def velocity_loop(self, out: Output, qd) -> Output:
         """tau += Kv (q'_ref - q'), q'_ref the integral of the commanded q'' (RAP paper, Fig. 1)."""
@@ -146,9 +151,9 @@ class ReferenceController(_Common):
 
     def _torque(self, n, q, qd, qdd):
         """LE torque; with k = 1 the terms are those of this very sample, i.e. RNEA.  With option
-        ``midpoint`` (the torque acts at the sample here: no delay) M, C, g are those of
-        q + h_le q' and the velocity terms use q' + h_tau q''."""
-        h = self.horizons(0.0) if self.midpoint else {"h_tau": 0.0, "h_le": 0.0}
+        ``midpoint`` (no cycle count: the torque acts at the sample, or a period later with timing
+        ``next``) M, C, g are those of q + h_le q' and the velocity terms use q' + h_tau q''."""
+        h = self.horizons() if self.midpoint else {"h_tau": 0.0, "h_le": 0.0}
         qd_m = qd + h["h_tau"] * qdd
         if self.cfg.k == 1:
             return np.asarray(rs.rnea(self.robot, list(q + h["h_le"] * qd), list(qd_m), list(qdd)))
@@ -172,7 +177,7 @@ class ReferenceController(_Common):
         r = self.rows
         qdd, _, lam2 = ref.solve_acceleration(J[r], (xdd - jdq)[r])
         if self.midpoint:             # J, J' q' at the state predicted to the middle of the hold
-            h = self.horizons(0.0)["h_tau"]
+            h = self.horizons()["h_tau"]
             J, jdq = (np.asarray(v) for v in rs.jacobian(self.robot, list(s.q + h * s.qd + 0.5 * h * h * qdd),
                                                           list(s.qd + h * qdd)))
             qdd, _, lam2 = ref.solve_acceleration(J[r], (xdd - jdq)[r])
@@ -248,7 +253,7 @@ class SessionController(_Common):
         r = self.rows
         values = {"A": self.A[r], "B": self.B[r]}
         if self.midpoint:
-            values.update(self.horizons(self._delay()))
+            values.update(self.horizons(self.prog.worst_case_cycles))
         if cfg.controller == "force":
             values.update(force_parameters(cfg))
         if cfg.controller == "seraji":
@@ -260,13 +265,6 @@ class SessionController(_Common):
                 self.session.write(sym, np.broadcast_to(np.asarray(values[name], dtype=np.float64), shape).ravel())
             elif name in self.prog.params:
                 raise LoopError(f"the {cfg.controller} program wants a parameter '{name}' the loop does not know")
-
-    def _delay(self) -> float:
-        """When the torque is applied after the sample: one period (timing ``next``) or the
-        worst-case cycles of a period at the clock."""
-        if self.cfg.timing == "next":
-            return self.T
-        return self.prog.worst_case_cycles / (self.cfg.clock_mhz * 1e6)
 
     @property
     def worst_case_cycles(self):
