@@ -39,12 +39,6 @@ __all__ = ["PARAMS", "params", "sin", "cos", "sincos", "atan2", "vsin", "vcos", 
 # Datapath pieces (shared by the scalar model and mirrored by the RTL)
 # --------------------------------------------------------------------------------------------
 
-def _wrap(v, w):
-    """Two's-complement wrap of v to w bits (signed)."""
-    v &= (1 << w) - 1
-    return v - (1 << w) if v >> (w - 1) else v
-
-
 def cordic_iterate(P, mode, x, y, z, k0=0, k1=None):
     """Iterations k0..k1-1 of the shared datapath (signed ints, P.W bits each)."""
     if k1 is None:
@@ -52,17 +46,16 @@ def cordic_iterate(P, mode, x, y, z, k0=0, k1=None):
     linear = mode >> 1
     vec = mode & 1
     table = (P.ATAN_Q, P.ATAN_R, P.ATAN_L, P.ATAN_L)[mode]
-    W = P.W
+    half, mask = 1 << (P.W - 1), (1 << P.W) - 1      # ((v + half) & mask) - half: v wrapped to W bits, signed
     for k in range(k0, k1):
         neg = (y >= 0) if vec else (z < 0)      # d = -1
         xs = x >> k
-        ys = y >> k
+        ys = 0 if linear else y >> k
         a = table[k]
         if neg:
-            x, y, z = x + (0 if linear else ys), y - xs, z + a
+            x, y, z = ((x + ys + half) & mask) - half, ((y - xs + half) & mask) - half, ((z + a + half) & mask) - half
         else:
-            x, y, z = x - (0 if linear else ys), y + xs, z - a
-        x, y, z = _wrap(x, W), _wrap(y, W), _wrap(z, W)
+            x, y, z = ((x - ys + half) & mask) - half, ((y + xs + half) & mask) - half, ((z - a + half) & mask) - half
     return x, y, z
 
 

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from rtl import isa
 from rtl.isa import AddrMode, AluOp, AOp, Cond, HaltReason, MemOp, MOp, RoundingMode, SeqOp, WritePort, XOp
 
+from .iss_trace import Bail, compile_trace
+
 __all__ = ["RunResult", "ISS", "run"]
 
 # Writes landing in one cycle are applied lowest priority first, so the highest priority wins.
@@ -117,12 +119,22 @@ def _fp_tables(fmt):
 _COMPARES = {AOp.CEQ, AOp.CLT, AOp.CLE, AOp.CEQS, AOp.CLTQ, AOp.CLEQ}
 
 
+def _op_info(slot, op):
+    """(mnemonic, whether it reads one source only) of a slot's operation."""
+    info = isa.OP_BY_SLOT[(slot, op)]
+    return info.mnemonic, info.srcs == 1
+
+
 class ISS:
     """A predecoded image.  ``run()`` may be called many times; each run starts from the image's
     initial data memory unless ``dmem`` is given."""
 
-    def __init__(self, image):
+    def __init__(self, image, trace_after=2):
         self.image = image
+        self.trace_after = trace_after
+        self._runs = {}         # (start pc, rounding, address registers) -> runs seen
+        self._traces = {}       # the same key -> compiled Trace, or None (not straight-line)
+        self.traced_runs = 0    # runs done by a compiled trace
         self.fmt = image.fmt
         fname = self.fmt.name
         self.depth = image.ucode_depth
@@ -140,17 +152,17 @@ class ISS:
             if a_op in aops.keys():
                 unit, fn = aops[AOp(a_op)]
                 slots.append(("a", fn, lat[unit], _PORT_ORDER[WritePort.A], f["a_d"], None, f["a_s1"], f["a_s2"],
-                              f["a_rm"], AOp(a_op) in _COMPARES))
+                              f["a_rm"], AOp(a_op) in _COMPARES, *_op_info("add", AOp(a_op))))
             if f["m_op"] == MOp.MUL:
                 slots.append(("m", mul[1], lat["fmul"], _PORT_ORDER[WritePort.M], f["m_d"], None, f["m_s1"], f["m_s2"],
-                              f["m_rm"], False))
+                              f["m_rm"], False, *_op_info("mul", MOp.MUL)))
             x_op = f["x_op"]
             if x_op in xops.keys():
                 unit, fn = xops[XOp(x_op)]
                 port = WritePort.D if unit == "fdiv" else WritePort.C
                 d2 = f["x_d2"] if x_op == XOp.SINCOS else None
                 slots.append(("d" if unit == "fdiv" else "c", fn, lat[unit], _PORT_ORDER[port], f["x_d"], d2,
-                              f["x_s1"], f["x_s2"], f["x_rm"], False))
+                              f["x_s1"], f["x_s2"], f["x_rm"], False, *_op_info("xfn", XOp(x_op))))
             mem = None
             if f["mem_op"] in (MemOp.LD, MemOp.ST):
                 mem = (f["mem_op"], f["mem_r"], f["mem_ar"], f["mem_mode"], f["mem_off"])
@@ -161,6 +173,7 @@ class ISS:
             prog.append((tuple(slots), mem, alu, seq))
         self.prog = prog
         self.lat_load = lat["load"]
+        self.order_c2, self.order_l = _ORDER_C2, _ORDER_L
 
     def run(self, *, rounding=RoundingMode.RNE, ftz=False, cycle_limit=0, start_pc=None, dmem=None,
             max_cycles=None, resume=None) -> RunResult:
@@ -168,15 +181,13 @@ class ISS:
         RuntimeError; ``cycle_limit`` is the architectural CYCLE_LIMIT CSR.  ``resume`` (the
         :class:`RunResult` of an earlier run) starts from its registers (f-registers, address
         and stride registers, Z/N, fcc) as the hardware does: START clears only the flags,
-        the cycle counter and the stacks.  Without it the registers start at zero (after reset)."""
-        prog = self.prog
-        nprog = len(prog)
-        depth = self.depth
-        dmask = self.dmem_depth - 1
-        mem = list(self.image.data) + [0] * (self.dmem_depth - len(self.image.data)) if dmem is None \
-            else list(dmem) + [0] * (self.dmem_depth - len(dmem))
+        the cycle counter and the stacks.  Without it the registers start at zero (after reset).
+
+        A run from the same entry point, rounding mode and address registers that has been seen
+        ``trace_after`` times (None: never) and is straight-line code runs as a compiled trace
+        (:mod:`golden.iss_trace`) instead of in the interpreter, with the same results."""
         rounding = RoundingMode(rounding)
-        rms = [rounding] + [RoundingMode(i) for i in range(4)] + [rounding] * 3   # RM field -> mode
+        pc = self.image.entry if start_pc is None else start_pc
         if resume is None:
             regs = [0] * isa.NUM_FREGS
             ar = [0] * isa.NUM_AREGS
@@ -185,6 +196,45 @@ class ISS:
         else:
             regs, ar, st = list(resume.fregs), list(resume.aregs), list(resume.strides)
             zf, nf, fcc = bool(resume.zflag), bool(resume.nflag), bool(resume.fcc)
+        limit = max_cycles if max_cycles is not None else 10_000_000
+        tr = None if ftz else self._trace(pc, rounding, ar)
+        if tr is not None and (not cycle_limit or tr.halt_t < cycle_limit) and tr.halt_t <= limit:
+            mem = self._memory(dmem)
+            try:
+                fregs, fcc_out, flags = tr.fn(regs, fcc, mem)
+            except Bail:
+                pass
+            else:
+                self.traced_runs += 1
+                return RunResult(cycles=tr.cycles, halt_reason=HaltReason.HALT, halt_pc=tr.halt_pc, flags=flags,
+                                 fregs=fregs, aregs=ar, strides=st, zflag=zf, nflag=nf, fcc=fcc_out, dmem=mem,
+                                 issued=tr.issued)
+        return self._interpret(pc, self._memory(dmem), regs, ar, st, zf, nf, fcc, rounding, ftz, cycle_limit, limit)
+
+    def _memory(self, dmem):
+        mem = list(self.image.data if dmem is None else dmem)
+        return mem + [0] * (self.dmem_depth - len(mem))
+
+    def _trace(self, pc, rounding, ar):
+        """The compiled trace for this run once it is hot, or None."""
+        if self.trace_after is None:
+            return None
+        key = (pc, rounding, tuple(ar))
+        if key in self._traces:
+            return self._traces[key]
+        seen = self._runs[key] = self._runs.get(key, 0) + 1
+        if seen < self.trace_after:
+            return None
+        tr = self._traces[key] = compile_trace(self, pc, rounding, tuple(ar))
+        return tr
+
+    def _interpret(self, pc, mem, regs, ar, st, zf, nf, fcc, rounding, ftz, cycle_limit, limit) -> RunResult:
+        """The cycle-by-cycle pipeline model."""
+        prog = self.prog
+        nprog = len(prog)
+        depth = self.depth
+        dmask = self.dmem_depth - 1
+        rms = [rounding] + [RoundingMode(i) for i in range(4)] + [rounding] * 3   # RM field -> mode
         flags = 0
         pending = {}            # land cycle -> list of (order, reg, value, flags)
         last_land = 0
@@ -192,10 +242,8 @@ class ISS:
         div_free = 0            # first cycle the divider accepts a new operation
         loops = []              # [start, end, count, idx]
         calls = []
-        pc = self.image.entry if start_pc is None else start_pc
         t = isa.PIPELINE_FILL
         applied = t - 1         # pending writes for cycles <= applied are in the state
-        limit = max_cycles if max_cycles is not None else 10_000_000
         issued = 0
         halt = None
         while True:
@@ -224,7 +272,7 @@ class ISS:
             issued += 1
             li = loops[-1][3] if loops else 0
             # --- floating-point slots: read operands now, write at t + L - 1 (visible at t + L)
-            for kind, fn, L, port, d, d2, s1, s2, rmf, is_cmp in slots:
+            for kind, fn, L, port, d, d2, s1, s2, rmf, is_cmp, _, _ in slots:
                 rm = rms[rmf]
                 res = fn(regs[s1], regs[s2], rm, ftz)
                 land = t + L
@@ -359,4 +407,4 @@ class ISS:
 
 def run(image, **kwargs) -> RunResult:
     """Run ``image`` (a :class:`microasm.image.Image`) to halt; see :meth:`ISS.run`."""
-    return ISS(image).run(**kwargs)
+    return ISS(image, trace_after=None).run(**kwargs)
