@@ -188,7 +188,7 @@ class _Builder:
 
     def apply(self, upto):
         for land in sorted(k for k in self.pending if k <= upto):
-            for order, reg, val, _ in sorted(self.pending.pop(land), key=lambda e: e[0]):
+            for _, reg, val, _ in sorted(self.pending.pop(land), key=lambda e: e[0]):
                 self.regs[reg] = val
 
     def fp_slot(self, t, slot):
