@@ -1,19 +1,23 @@
 """Closed-loop speed: periods per second on each engine, for the controller alone and for the whole
-loop (controller + plant + bookkeeping).
+loop (controller + plant + bookkeeping), side by side on one machine.
 
     python benchmarks/bench_loop.py [--engines reference,float64,iss,verilator] [--controller prescribed]
                                     [--robot puma560] [--periods 200] [--json sim_out/bench_loop.json]
 
 "controller" times one period of RAP's work as the host sees it (write the sensors, call the entries,
 read the torque) on the engine, at sampled arm states of a step response; "loop" times
-``microasm.loop.run`` end to end (the plant integrates 4 RK4 steps per period in Python).
-Goals for a binary32 PUMA 560 period (issue 9): reference >= 2,000/s, ISS >= 300/s, Verilator >= 500/s
-(controller periods per wall-clock second; the CPU-second rates, this process only -- a Verilator
-model's own process is not counted -- are the figures to trust on a shared machine).
+``microasm.loop.run`` end to end (the plant integrates 4 RK4 steps per period).  Each is given per
+wall-clock second and per CPU second, where the CPU time counts this process *and* the Verilator
+harness's own process (the harness reports its CPU time over the bus protocol).  On a shared machine
+the wall-clock rates fall with the load (the engines wait for a core); the CPU rates do not.
+Goals for a binary32 PUMA 560 controller period (issue 9): reference >= 2,000/s, ISS >= 300/s,
+Verilator >= 500/s; the verdict is printed for both clocks.  The machine's load average is printed
+with the figures.
 """
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -26,12 +30,13 @@ from golden import robot as ref  # noqa: E402
 from microasm.loop import LoopConfig, run  # noqa: E402
 from microasm.loop.config import load, start_pose  # noqa: E402
 from microasm.loop.controllers import Sense, make_controller  # noqa: E402
+from microasm.loop.run import engine_cpu  # noqa: E402
 
 GOALS = {"reference": 2000.0, "iss": 300.0, "verilator": 500.0}
 
 
 def controller_rate(cfg, periods):
-    """(wall, CPU) periods per second of the controller alone."""
+    """(wall, CPU) periods per second of the controller alone (CPU: this process + the engine's)."""
     robot = load(cfg)
     q0 = start_pose(cfg, robot)
     T0 = ref.fk(robot, q0)["T"]
@@ -41,14 +46,24 @@ def controller_rate(cfg, periods):
     senses = [Sense(0.0, q0 + rng.normal(0, 0.01, robot.n), rng.normal(0, 0.1, robot.n), T0, np.zeros(6),
                     np.zeros(6), np.zeros(6)) for _ in range(periods)]
     try:
-        ctrl.period(0, senses[0])                     # warm up (first Verilator call starts the process)
+        for n in range(3):                            # warm up: the ISS compiles its trace on the 2nd call
+            ctrl.period(n, senses[n])
+        e = engine_cpu(ctrl)
         t, c = time.perf_counter(), time.process_time()
         for n, s in enumerate(senses):
             ctrl.period(n, s)
-        return periods / (time.perf_counter() - t), periods / (time.process_time() - c)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c + engine_cpu(ctrl) - e
+        return periods / wall, periods / cpu
     finally:
         if hasattr(ctrl, "close"):
             ctrl.close()
+
+
+def _verdict(goal, wall, cpu):
+    if goal is None:
+        return ""
+    said = lambda rate: "met" if rate >= goal else "NOT met"          # noqa: E731
+    return f"  goal {goal:.0f}/s: {said(wall)} (wall), {said(cpu)} (CPU)"
 
 
 def main(argv=None):
@@ -61,7 +76,9 @@ def main(argv=None):
     ap.add_argument("--periods", type=int, default=200)
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args(argv)
-    out = {}
+    load = os.getloadavg()
+    print(f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} cores", flush=True)
+    out = {"load_average": load}
     for engine in args.engines.split(","):
         cfg = LoopConfig(robot=args.robot, controller=args.controller, engine=engine, fmt=args.format, k=args.k,
                          trajectory="circle" if args.controller == "seraji" else "step")
@@ -73,9 +90,9 @@ def main(argv=None):
         out[engine] = {"controller_per_s": c_wall, "controller_per_cpu_s": c_cpu,
                        "loop_per_s": s["periods_per_second"], "loop_per_cpu_s": s["periods_per_cpu_second"],
                        "goal": goal, "cycles": s["cycles_worst"]}
-        verdict = "" if goal is None else ("  goal met" if c_wall >= goal else f"  goal {goal:.0f}/s NOT met")
         print(f"{engine:<10} controller {c_wall:8.1f}/s wall {c_cpu:8.1f}/s CPU   loop {s['periods_per_second']:7.1f}"
-              f"/s wall {s['periods_per_cpu_second']:7.1f}/s CPU   cycles {s['cycles_worst']}{verdict}", flush=True)
+              f"/s wall {s['periods_per_cpu_second']:7.1f}/s CPU   cycles {s['cycles_worst']}"
+              + _verdict(goal, c_wall, c_cpu), flush=True)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=2))

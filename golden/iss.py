@@ -125,6 +125,10 @@ def _op_info(slot, op):
     return info.mnemonic, info.srcs == 1
 
 
+_SHARED_TRACES = {}            # (format, depths, microcode, (pc, rounding, ars)) -> Trace or None
+_SHARED_TRACES_MAX = 64
+
+
 class ISS:
     """A predecoded image.  ``run()`` may be called many times; each run starts from the image's
     initial data memory unless ``dmem`` is given."""
@@ -135,6 +139,7 @@ class ISS:
         self._runs = {}         # (start pc, rounding, address registers) -> runs seen
         self._traces = {}       # the same key -> compiled Trace, or None (not straight-line)
         self.traced_runs = 0    # runs done by a compiled trace
+        self._ucode = tuple(image.ucode)     # the program as predecoded (the shared traces' key)
         self.fmt = image.fmt
         fname = self.fmt.name
         self.depth = image.ucode_depth
@@ -213,10 +218,13 @@ class ISS:
 
     def _memory(self, dmem):
         mem = list(self.image.data if dmem is None else dmem)
-        return mem + [0] * (self.dmem_depth - len(mem))
+        if len(mem) < self.dmem_depth:
+            mem += [0] * (self.dmem_depth - len(mem))
+        return mem
 
     def _trace(self, pc, rounding, ar):
-        """The compiled trace for this run once it is hot, or None."""
+        """The compiled trace for this run once it is hot, or None.  Traces are shared between ISS
+        instances of the same program (a loop opens one session per run)."""
         if self.trace_after is None:
             return None
         key = (pc, rounding, tuple(ar))
@@ -225,7 +233,12 @@ class ISS:
         seen = self._runs[key] = self._runs.get(key, 0) + 1
         if seen < self.trace_after:
             return None
-        tr = self._traces[key] = compile_trace(self, pc, rounding, tuple(ar))
+        shared = (self.fmt.name, self.depth, self.dmem_depth, self._ucode, key)
+        if shared not in _SHARED_TRACES:
+            if len(_SHARED_TRACES) >= _SHARED_TRACES_MAX:
+                del _SHARED_TRACES[next(iter(_SHARED_TRACES))]
+            _SHARED_TRACES[shared] = compile_trace(self, pc, rounding, tuple(ar))
+        tr = self._traces[key] = _SHARED_TRACES[shared]
         return tr
 
     def _interpret(self, pc, mem, regs, ar, st, zf, nf, fcc, rounding, ftz, cycle_limit, limit) -> RunResult:

@@ -56,27 +56,24 @@ _BINARY64_LIMITS = (sys.float_info.min, sys.float_info.max)
 # result, the second sends what is not a normal finite result (or an exact zero) to the exact
 # model, the third sets NX.
 _SLOW = "{v}, f = S({fn}, {x}, {y}, 0); fl |= f"
+_NORMAL = "{T} < {v} <= {M} or {nM} <= {v} < {nT}"          # normal and finite ({nT} = -{T})
 _FAST32 = {
-    "mul": ("p = {x} * {y}; F[0] = p; {v} = F[0]", "T < abs({v}) <= M or p == 0.0",
-            "{v} != p"),
-    "add": ("p = {x} + {y}; F[0] = p; {v} = F[0]", "T < abs({v}) <= M or p == 0.0",
+    "mul": ("p = {x} * {y}; F[0] = p; {v} = F[0]", _NORMAL + " or p == 0.0", "{v} != p"),
+    "add": ("p = {x} + {y}; F[0] = p; {v} = F[0]", _NORMAL + " or p == 0.0",
             "not nx and ({v} != p or p - {x} != {y} or p - {y} != {x})"),
-    "sub": ("p = {x} - {y}; F[0] = p; {v} = F[0]", "T < abs({v}) <= M or p == 0.0",
+    "sub": ("p = {x} - {y}; F[0] = p; {v} = F[0]", _NORMAL + " or p == 0.0",
             "not nx and ({v} != p or {x} - p != {y} or p + {y} != {x})"),
-    "div": ("p = {x} / {y} if {y} else NAN; F[0] = p; {v} = F[0]", "T < abs({v}) <= M",
-            "not nx and {v} * {y} != {x}"),
-    "sqrt": ("p = sqrt({x}) if {x} > 0.0 else NAN; F[0] = p; {v} = F[0]", "T < {v} <= M",
+    "div": ("p = {x} / {y} if {y} else NAN; F[0] = p; {v} = F[0]", _NORMAL, "not nx and {v} * {y} != {x}"),
+    "sqrt": ("p = sqrt({x}) if {x} > 0.0 else NAN; F[0] = p; {v} = F[0]", "{T} < {v} <= {M}",
              "not nx and {v} * {v} != {x}"),
 }
 _FAST64 = {
-    "mul": ("{v} = {x} * {y}", "T < abs({v}) <= M or ({v} == 0.0 and ({x} == 0.0 or {y} == 0.0))",
+    "mul": ("{v} = {x} * {y}", _NORMAL + " or ({v} == 0.0 and ({x} == 0.0 or {y} == 0.0))",
             "not nx and X({fn}, {x}, {y})"),
-    "add": ("{v} = {x} + {y}", "T < abs({v}) <= M or {v} == 0.0",
-            "not nx and ({v} - {x} != {y} or {v} - {y} != {x})"),
-    "sub": ("{v} = {x} - {y}", "T < abs({v}) <= M or {v} == 0.0",
-            "not nx and ({x} - {v} != {y} or {v} + {y} != {x})"),
-    "div": ("{v} = {x} / {y} if {y} else NAN", "T < abs({v}) <= M", "not nx and X({fn}, {x}, {y})"),
-    "sqrt": ("{v} = sqrt({x}) if {x} > 0.0 else NAN", "T < {v} <= M", "not nx and X({fn}, {x}, 0.0)"),
+    "add": ("{v} = {x} + {y}", _NORMAL + " or {v} == 0.0", "not nx and ({v} - {x} != {y} or {v} - {y} != {x})"),
+    "sub": ("{v} = {x} - {y}", _NORMAL + " or {v} == 0.0", "not nx and ({x} - {v} != {y} or {v} + {y} != {x})"),
+    "div": ("{v} = {x} / {y} if {y} else NAN", _NORMAL, "not nx and X({fn}, {x}, {y})"),
+    "sqrt": ("{v} = sqrt({x}) if {x} > 0.0 else NAN", "{T} < {v} <= {M}", "not nx and X({fn}, {x}, 0.0)"),
 }
 
 
@@ -130,9 +127,8 @@ def _helpers(fmt):
         floats[0] = y
         return fn(a, ints[0], 0, False)[1] & NX
 
-    limits = _BINARY32_LIMITS if fmt.width == 32 else _BINARY64_LIMITS
-    return {"I": ints, "F": floats, "S": slow, "X": inexact, "T": limits[0], "M": limits[1],
-            "NAN": math.nan, "sqrt": math.sqrt, "copysign": math.copysign, "Bail": Bail}
+    return {"_I": ints, "_F": floats, "S": slow, "X": inexact, "NAN": math.nan, "sqrt": math.sqrt,
+            "copysign": math.copysign, "Bail": Bail}
 
 
 class _Builder:
@@ -143,6 +139,8 @@ class _Builder:
         self.fmt = fmt
         self.rms = [rounding] + [RoundingMode(i) for i in range(4)] + [rounding] * 3
         self.fast = _FAST32 if self.fmt.width == 32 else _FAST64
+        tiny, big = _BINARY32_LIMITS if self.fmt.width == 32 else _BINARY64_LIMITS
+        self.limits = {"T": repr(tiny), "M": repr(big), "nT": repr(-tiny), "nM": repr(-big)}
         self.chunks = []
         self.names = {}              # id(fn) -> name in the namespace
         self.ns = _helpers(self.fmt)
@@ -217,7 +215,7 @@ class _Builder:
             x, y = self.flt(a), ("0.0" if b is None else self.flt(b))
             v = _Val(flt=self.var())
             first, ok, inexact = self.fast[name]
-            f = {"v": v.flt, "x": x, "y": y, "fn": self.fname(fn)}
+            f = {"v": v.flt, "x": x, "y": y, "fn": self.fname(fn), **self.limits}
             return v, self.emit(first.format(**f), f"if not ({ok.format(**f)}): {_SLOW.format(**f)}",
                                 f"elif {inexact.format(**f)}: nx = {NX}")
         v = _Val(bits=self.var("b"))
@@ -299,7 +297,7 @@ class _Builder:
 
     def source(self, fcc):
         body = [line for chunk in self.chunks for line in chunk]
-        head = ["def trace(regs, fcc, mem):", "    out = list(regs)", "    fl = 0", "    nx = 0"]
+        head = ["def trace(regs, fcc, mem):", "    I, F = _I, _F", "    out = list(regs)", "    fl = nx = 0"]
         return "\n".join(head + ["    " + line for line in body] + [f"    return out, {fcc}, fl | nx", ""])
 
 
@@ -329,7 +327,7 @@ def op_function(fmt, name, fn, rm=RoundingMode.RNE):
     v, _ = bld.operation(fn, name, a, b, RoundingMode(rm))
     out = bld.bits(v)
     body = [line for chunk in bld.chunks for line in chunk]
-    src = "\n".join(["def op(a, b):", "    fl = 0", "    nx = 0"] + ["    " + line for line in body]
+    src = "\n".join(["def op(a, b):", "    I, F = _I, _F", "    fl = nx = 0"] + ["    " + line for line in body]
                     + [f"    return {out}, fl | nx", ""])
     exec(compile(src, f"<ISS trace operation {name}>", "exec"), bld.ns)
     return bld.ns["op"]

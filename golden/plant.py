@@ -5,6 +5,8 @@ M(q) q'' = tau + J^T w_ext - (C(q, q') q' + g(q)) - tau_f(q') - G^2 Jm q''  (flo
 * M(q) by the composite-rigid-body algorithm and the bias C q' + g by recursive Newton-Euler
   (:mod:`golden.robot_scalar`, the fast plain-Python formulations; checked against the NumPy
   reference in ``tests/test_robot_reference.py``), q'' by a Cholesky-free ``numpy.linalg.solve``.
+* ``dynamics`` (optional): a function of a robot giving ``f(q, qd) -> (bias, M)`` with the same
+  values, e.g. :func:`microasm.loop.dynamics.compile_dynamics` (the loop's, compiled per model).
 * Integrated by classical fourth-order Runge-Kutta with ``substeps`` steps per call of
   :meth:`Plant.advance` (or steps of at most ``max_step`` seconds); the torque is held constant
   over the call (a zero-order hold).
@@ -118,6 +120,13 @@ def with_payload(robot: Robot, mass: float, point) -> Robot:
     return dataclasses.replace(robot, links=robot.links[:-1] + (new,))
 
 
+def _scalar_terms(robot: Robot):
+    """(bias, M) of ``robot`` at (q, q') by the plain-Python formulations: RNEA with q'' = 0 and the
+    composite-rigid-body mass matrix."""
+    zeros = [0.0] * robot.n
+    return lambda q, qd: (rs.rnea(robot, q, qd, zeros), rs.mass_matrix(robot, q))
+
+
 class Plant:
     """The arm's state (``t``, ``q``, ``qd``) and its integrator.
 
@@ -129,7 +138,7 @@ class Plant:
     def __init__(self, robot: Robot, q0, qd0=None, *, substeps: int = 4, max_step: float | None = None,
                  friction: bool = False,
                  motor: bool = False, tau_limit=None, payload: Payload | None = None,
-                 wall: Wall | None = None, sensors: Sensors | None = None):
+                 wall: Wall | None = None, sensors: Sensors | None = None, dynamics=None):
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         robot = fast_robot(robot)
@@ -146,6 +155,8 @@ class Plant:
             np.asarray(tau_limit, dtype=np.float64), (self.n,)).copy()
         self.payload = payload
         self.loaded = fast_robot(with_payload(robot, payload.mass, payload.point)) if payload else robot
+        self._terms = {id(r): (dynamics or _scalar_terms)(r) for r in (self.robot, self.loaded)}
+        self._armature_matrix = np.diag(self.armature)
         self.wall = wall
         self.sensors = sensors or Sensors()
         self._rng = np.random.default_rng(self.sensors.seed)
@@ -163,16 +174,15 @@ class Plant:
 
     def accel(self, q, qd, tau, robot: Robot) -> np.ndarray:
         """q'' from state and applied torque under ``robot``'s rigid-body model."""
-        ql, qdl = q.tolist(), qd.tolist()
-        rhs = tau - np.asarray(rs.rnea(robot, ql, qdl, [0.0] * self.n))
+        bias, M = self._terms[id(robot)](q.tolist(), qd.tolist())
+        rhs = tau - np.asarray(bias)
         if self.friction:
             rhs = rhs - self.friction_torque(qd)
         if self.wall is not None:
             Ts = ref.link_transforms(robot, q)
             J = ref.jacobian_matrix(robot, q, Ts)
             rhs = rhs - J.T @ self.wall.wrench(Ts[-1][:3, 3], J[:3] @ qd)
-        M = np.asarray(rs.mass_matrix(robot, ql)) + np.diag(self.armature)
-        return np.linalg.solve(M, rhs)
+        return np.linalg.solve(np.asarray(M) + self._armature_matrix, rhs)
 
     def friction_torque(self, qd) -> np.ndarray:
         """Link-side friction |G| (B |G| q' + Tc(q')) of the robot file, the Coulomb part regularised

@@ -126,17 +126,28 @@ class _Halt:
 # Encoding
 # --------------------------------------------------------------------------------------------
 
+# binary64 magnitudes below this round to a finite binary32 (2**128 - 2**103 rounds to infinity)
+_F32_NO_OVERFLOW = 2.0 ** 128 - 2.0 ** 103
+
+
 def encode(values, fmt, what="value"):
     """Floats -> uint64 bit patterns of ``fmt`` (binary32: round to nearest even)."""
+    return np.array(_encode_words(values, fmt, what), dtype=np.uint64)
+
+
+def _encode_words(values, fmt, what):
+    """Floats -> bit patterns of ``fmt`` as a list of ints."""
     a = np.asarray(values, dtype=np.float64).ravel()
     if fmt.width == 64:
-        return a.view(np.uint64).copy()
-    with np.errstate(over="ignore"):
-        f = a.astype(np.float32)
-    bad = np.isfinite(a) & ~np.isfinite(f)
-    if bad.any():
-        raise ValueError(f"{what}: {a[bad][0]!r} overflows {fmt.name}")
-    return f.view(np.uint32).astype(np.uint64)
+        return a.view(np.uint64).tolist()
+    if not (np.abs(a) < _F32_NO_OVERFLOW).all():          # infinities, NaNs, overflow: check each
+        with np.errstate(over="ignore"):
+            f = a.astype(np.float32)
+        bad = np.isfinite(a) & ~np.isfinite(f)
+        if bad.any():
+            raise ValueError(f"{what}: {a[bad][0]!r} overflows {fmt.name}")
+        return f.view(np.uint32).tolist()
+    return a.astype(np.float32).view(np.uint32).tolist()
 
 
 def decode(bits, fmt):
@@ -495,14 +506,15 @@ class _IssBackend:
         self.cycles_run = 0
 
     def write(self, addr, words):
-        self.dmem[addr:addr + len(words)] = [int(w) for w in words]
+        self.dmem[addr:addr + len(words)] = words          # ints (the session converted them)
 
     def read(self, addr, n):
         return self.dmem[addr:addr + n]
 
     def call(self, writes, pc, limit, max_cycles, reads):
+        dmem = self.dmem
         for addr, words in writes:
-            self.write(addr, words)
+            dmem[addr:addr + len(words)] = words
         # the host budget stops the run as CTRL.ABORT would: nothing issues from that cycle on
         budget = max_cycles < (1 << 32) and (not limit or max_cycles < limit)
         res = self.iss.run(rounding=self.rounding, ftz=self.ftz, cycle_limit=max_cycles if budget else limit,
@@ -723,7 +735,7 @@ class Session:
         self._live()
         pc = self._symbol(entry, "text").address
         limit = self.cycle_limit if cycle_limit is None else self._check_limit(cycle_limit, "cycle_limit")
-        writes = [self._bits_for(n, encode(v, self.fmt, f"input {n!r}")) for n, v in (inputs or {}).items()]
+        writes = [self._encoded(n, v) for n, v in (inputs or {}).items()]
         writes += [self._bits_for(n, b) for n, b in (input_bits or {}).items()]
         outputs = [outputs] if isinstance(outputs, str) else list(outputs)
         syms = [self._symbol(n, "data") for n in outputs]
@@ -735,8 +747,21 @@ class Session:
             detail = f"no done within {self.max_cycles} cycles, aborted; " if halt.budget_hit else ""
             raise SessionFault(entry, halt.reason, halt.halt_pc, halt.cycles, halt.flags, detail)
         bits = {n: np.array(w, dtype=np.uint64) for n, w in zip(outputs, words)}
-        return CallResult(outputs={n: decode(b, self.fmt) for n, b in bits.items()}, bits=bits,
+        return CallResult(outputs={n: self._decode(w) for n, w in zip(outputs, words)}, bits=bits,
                           cycles=halt.cycles, halt_reason=halt.reason, halt_pc=halt.halt_pc, flags=halt.flags)
+
+    def _encoded(self, name, values):
+        """(address, words) of an input given as floats (bit patterns of the format: no range check)."""
+        sym = self._symbol(name, "data")
+        words = _encode_words(values, self.fmt, f"input {name!r}")
+        if len(words) != sym.size:
+            raise ValueError(f"symbol {name!r} holds {sym.size} words, got {len(words)} values")
+        return sym.address, words
+
+    def _decode(self, words):
+        if self.fmt.width == 64:
+            return np.array(words, dtype=np.uint64).view(np.float64)
+        return np.array(words, dtype=np.uint32).view(np.float32).astype(np.float64)
 
     def stats(self):
         """``calls``, ``seconds`` (wall time inside :meth:`call`) and the engine's cycle counters."""

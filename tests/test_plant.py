@@ -126,3 +126,32 @@ def test_wall_spring_damper(puma):
     T = ref.fk(puma, Q0)["T"]
     p = Plant(puma, Q0, wall=Wall(2, float(T[2, 3]) - 0.01, 1000.0))
     assert p.contact_wrench()[2] == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("name", ["puma560", "stanford", "planar2", "planar3"])
+def test_compiled_dynamics_equal_the_scalar_formulations(name):
+    """microasm.loop.dynamics (the loop's plant terms, traced and compiled per robot model) returns
+    the values of golden.robot_scalar's RNEA and CRBA (== on floats), with and without a payload."""
+    from golden import robot_scalar as rs
+    from golden.plant import fast_robot
+    from microasm.loop.dynamics import compile_dynamics
+    rng = np.random.default_rng(5)
+    for robot in (fast_robot(load_robot(name)), fast_robot(with_payload(load_robot(name), 2.0, (0.01, 0.02, 0.1)))):
+        f = compile_dynamics(robot)
+        for _ in range(50):
+            q, qd = rng.uniform(-3, 3, robot.n).tolist(), rng.uniform(-5, 5, robot.n).tolist()
+            bias, M = f(q, qd)
+            assert bias == rs.rnea(robot, q, qd, [0.0] * robot.n)
+            assert M == rs.mass_matrix(robot, q)
+
+
+def test_plant_with_compiled_dynamics_follows_the_same_path(puma):
+    from microasm.loop.dynamics import compile_dynamics
+    kw = {"substeps": 4, "friction": True, "motor": True, "payload": Payload(1.5, (0.0, 0.0, 0.05), 0.01)}
+    a = Plant(puma, Q0, [0.5, -0.3, 0.4, 1.0, -0.8, 0.6], **kw)
+    b = Plant(puma, Q0, [0.5, -0.3, 0.4, 1.0, -0.8, 0.6], dynamics=compile_dynamics, **kw)
+    tau = np.array([5.0, -20.0, 3.0, 0.5, -0.2, 0.1])
+    for _ in range(20):
+        a.advance(tau, 2e-3)
+        b.advance(tau, 2e-3)
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd)

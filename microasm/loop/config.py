@@ -10,6 +10,8 @@ from golden import trajectory as tr
 from golden.plant import Payload, Plant, Sensors, Wall
 from golden.robots import Robot, RobotError, load_robot
 
+from .dynamics import compile_dynamics
+
 __all__ = ["LoopError", "LoopConfig", "CONTROLLERS", "TRAJECTORIES", "ENGINES", "TIMINGS", "FRAMES",
            "START_POSES", "start_pose", "gains", "make_trajectory", "make_plant"]
 
@@ -166,4 +168,5 @@ def make_plant(cfg: LoopConfig, robot: Robot, q0, wall: Wall | None) -> Plant:
     payload = Payload(cfg.payload[0], tuple(cfg.payload_point), cfg.payload[1]) if cfg.payload else None
     return Plant(robot, q0, max_step=cfg.period / cfg.substeps, friction=cfg.friction, motor=cfg.motor,
                  tau_limit=cfg.tau_limit or None, payload=payload, wall=wall,
-                 sensors=Sensors(cfg.encoder_counts, 0.0, cfg.noise_q, cfg.noise_qd, cfg.seed))
+                 sensors=Sensors(cfg.encoder_counts, 0.0, cfg.noise_q, cfg.noise_qd, cfg.seed),
+                 dynamics=compile_dynamics)

@@ -276,6 +276,11 @@ class SessionController(_Common):
         out = Output(tau, cycles, res.outputs[sym["qdd"]] if "qdd" in sym else None, extra)
         return self.velocity_loop(out, s.qd)
 
+    def engine_cpu(self) -> float:
+        """CPU seconds used so far by the engine's own process (the Verilator harness; 0 in-process)."""
+        stats = getattr(self.session, "stats", None)
+        return stats().get("engine_cpu_seconds", 0.0) if stats else 0.0
+
     def close(self):
         close = getattr(self.session, "close", None)
         if close:

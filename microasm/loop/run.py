@@ -51,7 +51,7 @@ class LoopResult:
     extra: dict = field(default_factory=dict)   # per-period series (e.g. Seraji's gain norms)
     tau_bits: list = field(default_factory=list)
     wall_time: float = 0.0
-    cpu_time: float = 0.0      # this process's CPU time over the periods (an engine's own process excluded)
+    cpu_time: float = 0.0      # CPU time over the periods: this process and an engine's own (Verilator)
     summary: dict = field(default_factory=dict)
 
 
@@ -154,6 +154,11 @@ def run(cfg: LoopConfig, csv_path=None, progress: bool = True) -> LoopResult:
             ctrl.close()
 
 
+def engine_cpu(ctrl) -> float:
+    """CPU seconds of the controller's engine process so far (0 without one)."""
+    return ctrl.engine_cpu() if hasattr(ctrl, "engine_cpu") else 0.0
+
+
 def _loop(cfg, robot, rows, T0, traj, plant, ctrl, csv_path, progress):
     from .controllers import task_coordinates
     N = int(round(cfg.duration / cfg.period))
@@ -168,7 +173,7 @@ def _loop(cfg, robot, rows, T0, traj, plant, ctrl, csv_path, progress):
     if writer:
         writer.writerow(_csv_header(robot.n))
     bar = _Progress(N, progress)
-    t_start, c_start = time.perf_counter(), time.process_time()
+    t_start, c_start, e_start = time.perf_counter(), time.process_time(), engine_cpu(ctrl)
     try:
         for n in range(N):
             t = n * cfg.period
@@ -215,7 +220,8 @@ def _loop(cfg, robot, rows, T0, traj, plant, ctrl, csv_path, progress):
     res = LoopResult(cfg, robot.name, rows, np.arange(N) * cfg.period,
                      *(np.array(rec[k]) for k in ("e", "x", "xd", "tau", "q", "cycles", "force")),
                      extra={k: np.array(v) for k, v in extra.items()}, tau_bits=bits,
-                     wall_time=time.perf_counter() - t_start, cpu_time=time.process_time() - c_start)
+                     wall_time=time.perf_counter() - t_start,
+                     cpu_time=time.process_time() - c_start + engine_cpu(ctrl) - e_start)
     res.summary = summarise(res)
     return res
 
