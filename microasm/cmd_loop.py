@@ -157,4 +157,6 @@ def format_summary(s) -> str:
                      f"(slack {100 * s['slack']:.1f} %), torque applied {s['delay'] * 1e6:.1f} us after the sample")
     if "force" in s:
         lines.append(f"contact force: final {s['force']['final']:.4g} N, command {s['force']['command']:.4g} N")
+    lines.append(f"speed: {s['periods_per_second']:.0f} periods per second, {s['periods_per_cpu_second']:.0f} per CPU "
+                 "second (controller and plant; the CPU time counts an engine's own process)")
     return "\n".join(lines)
