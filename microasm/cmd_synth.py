@@ -20,13 +20,21 @@ def register(subparsers):
                     "sim_out/synth/.")
     p.add_argument("--format", default="binary32", choices=sorted(isa.FORMATS), help="number format (binary32)")
     p.add_argument("--unit", default="core", metavar="NAME",
-                   help=f"unit to build: {', '.join(synth.targets())} (default core)")
+                   help=f"unit to build: {', '.join(synth.targets())} (default core; core-nounits is the core "
+                        f"with a register in place of each arithmetic unit)")
     p.add_argument("--device", default="LFE5U-85F", help=f"{', '.join(synth.DEVICES)} (default LFE5U-85F)")
     p.add_argument("--package", default="CABGA381", help="device package (default CABGA381)")
     p.add_argument("--speed", type=_int, default=8, help="speed grade 6, 7 or 8 (default 8)")
     p.add_argument("--freq", type=_float, default=100.0, metavar="MHZ", help="clock constraint (default 100)")
     p.add_argument("--latency", type=_int, default=None, metavar="N",
                    help="build the unit at latency N instead of rtl/isa.py's (explores pipeline depths)")
+    p.add_argument("--interval", type=_int, default=None, metavar="R",
+                   help="build the unit at issue interval R instead of rtl/isa.py's (the CORDIC folds its "
+                        "iteration stages by R)")
+    p.add_argument("--hierarchy", action="store_true",
+                   help="keep the module hierarchy (synth_ecp5 -noflatten) and print the cells per submodule")
+    p.add_argument("--no-pnr", dest="pnr", action="store_false",
+                   help="stop after yosys: resource table only, no place and route (no Fmax)")
     p.add_argument("--seed", type=_int, default=1, help="placer seed (default 1)")
     p.add_argument("--synth-options", default="", metavar="TEXT",
                    help="extra synth_ecp5 options, e.g. '-no-rw-check' (default none)")
@@ -63,8 +71,10 @@ def check_args(args):
         raise UsageError(f"unknown package {args.package!r} (choose from {', '.join(synth.PACKAGES)})")
     if args.speed not in synth.SPEEDS:
         raise UsageError(f"--speed must be one of {', '.join(map(str, synth.SPEEDS))}, not {args.speed}")
-    if args.latency is not None and (args.unit == "core" or args.latency < 1):
-        raise UsageError("--latency needs a unit (not the core) and a value of at least 1")
+    for opt in ("latency", "interval"):
+        value = getattr(args, opt)
+        if value is not None and (args.unit not in isa.UNITS or value < 1):
+            raise UsageError(f"--{opt} needs a unit (not the core) and a value of at least 1")
     if not 1 <= args.freq <= 500:
         raise UsageError(f"--freq must be from 1 to 500 MHz, not {args.freq:g}")
     missing = synth.missing_tools()
@@ -78,7 +88,8 @@ def _synth(args):
     try:
         result = synth.run(args.unit, args.format, device=args.device, package=args.package, speed=args.speed,
                            freq=args.freq, build_dir=args.build_dir, seed=args.seed,
-                           synth_options=args.synth_options, latency=args.latency)
+                           synth_options=args.synth_options, latency=args.latency, interval=args.interval,
+                           hierarchy=args.hierarchy, pnr=args.pnr)
     except synth.FlowError as exc:
         raise UsageError(str(exc)) from None
     if args.json:

@@ -242,15 +242,21 @@ class RAP(wiring.Component):
 
     def _start_unit(self, uname, sel, op, a, b, rm):
         """Instantiate unit ``uname`` (None if its RTL is absent) and drive its inputs."""
-        cls = _unit_class(uname)
-        if cls is None:
+        unit = self._make_unit(uname)
+        if unit is None:
             return None
-        self._m.submodules[uname] = unit = cls(self.fmt)
+        self._m.submodules[uname] = unit
         self._m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(op), unit.i_a.eq(a), unit.i_b.eq(b)]
         for port, val in (("i_rm", self._resolve_rm(rm)), ("i_ftz", self._ftz())):
             if hasattr(unit, port):
                 self._m.d.comb += getattr(unit, port).eq(val)
         return unit
+
+    def _make_unit(self, uname):
+        """The unit ``uname`` in this core's format (None if its RTL is absent); the synthesis
+        flow's ``core-nounits`` build overrides this with register stand-ins."""
+        cls = _unit_class(uname)
+        return None if cls is None else cls(self.fmt)
 
     def _issue(self, name, cond):
         sel = Signal(name=f"{name}_issue")

@@ -14,6 +14,7 @@ The parsing functions (:func:`parse_stat`, :func:`parse_report`, :func:`memory_l
 tools' output files alone, so they are testable without the tools.
 """
 
+import functools
 import json
 import re
 import shutil
@@ -25,7 +26,8 @@ from pathlib import Path
 from . import isa
 
 __all__ = ["DEVICES", "PACKAGES", "SPEEDS", "TOOLS", "FlowError", "Device", "Result", "targets",
-           "build_target", "wrap", "parse_stat", "parse_report", "memory_lines", "register_name",
+           "build_target", "wrap", "parse_stat", "parse_modules", "CORE_NOUNITS", "parse_report",
+           "memory_lines", "register_name",
            "run", "format_table", "verilog_registers", "with_latency", "missing_tools", "lut_cells"]
 
 
@@ -65,24 +67,72 @@ CELL_COLUMNS = (
 )
 
 
+# the core without its arithmetic units: each unit replaced by a register stand-in (see StandIn)
+CORE_NOUNITS = "core-nounits"
+
+
 def targets():
-    """Names accepted by :func:`run`: every unit of the core, and ``core``."""
+    """Names accepted by :func:`run`: every unit of the core, ``core`` and ``core-nounits``."""
     from .core import UNIT_CLASSES
-    return (*UNIT_CLASSES, "core")
+    return (*UNIT_CLASSES, "core", CORE_NOUNITS)
+
+
+@functools.cache
+def _stand_in_class():
+    """:class:`StandIn` and :class:`CoreShell`, built on first use (Amaranth is imported lazily)."""
+    from amaranth.hdl import Cat, Const, Module
+    from amaranth.lib import wiring
+
+    from .core import RAP, _unit_class
+
+    class StandIn(wiring.Component):
+        """A unit's ports with one register stage behind them: ``o_result`` = a ^ b ^ op,
+        ``o_result2`` = a ^ reversed b, ``o_flags`` and ``o_fcc`` from the inputs, ``o_valid`` =
+        ``i_valid`` one cycle later (``o_busy`` 0).  It keeps every operand wire and write-back
+        path of the core alive, with the unit's own logic reduced to a register."""
+
+        def __init__(self, real):
+            real._MustUse__silence = True        # only its signature is used
+            super().__init__(wiring.Signature(dict(real.signature.members)))
+
+        def elaborate(self, platform):
+            m = Module()
+            ports = self.signature.members
+            mix = self.i_a ^ self.i_b ^ self.i_op
+            extra = Cat(*(getattr(self, n) for n in ("i_rm", "i_ftz") if n in ports))
+            outs = {"o_valid": self.i_valid, "o_result": mix,
+                    "o_result2": self.i_a ^ Cat(*reversed(list(self.i_b))),
+                    "o_flags": mix[-5:] ^ extra, "o_fcc": mix.xor()}
+            for name, value in outs.items():
+                if name in ports:
+                    m.d.sync += getattr(self, name).eq(value)
+            if "o_busy" in ports:
+                m.d.comb += self.o_busy.eq(Const(0))
+            return m
+
+    class CoreShell(RAP):
+        """RAP with every arithmetic unit replaced by a :class:`StandIn`: the core's own logic
+        (sequencer, register file, address ALU, memories, host port, write-back) as built."""
+
+        def _make_unit(self, uname):
+            cls = _unit_class(uname)
+            return None if cls is None else StandIn(cls(self.fmt))
+
+    return StandIn, CoreShell
 
 
 def build_target(target, fmt, latency=None):
     """The Amaranth component for ``target`` in format ``fmt`` (a format name).  ``latency``
     builds a unit at another latency than rtl/isa.py's (the issue interval of a non-pipelined unit
     follows it): the ISA entry is replaced while the unit is built and elaborated, by
-    :func:`with_latency`."""
+    :func:`with_latency`.  ``core-nounits`` is the core with register stand-ins for its units."""
     import importlib
 
     from .core import RAP, UNIT_CLASSES
-    if target == "core":
+    if target in ("core", CORE_NOUNITS):
         if latency is not None:
             raise FlowError("--latency applies to one unit, not to the core")
-        return RAP(fmt)
+        return RAP(fmt) if target == "core" else _stand_in_class()[1](fmt)
     if target not in UNIT_CLASSES:
         raise FlowError(f"unknown unit {target!r} (choose from {', '.join(targets())})")
     mod, cls = UNIT_CLASSES[target]
@@ -93,18 +143,25 @@ def build_target(target, fmt, latency=None):
 
 
 class with_latency:
-    """Context manager: ``isa.UNITS[unit]`` with ``latency`` in format ``fmt`` (None: unchanged)."""
+    """Context manager: ``isa.UNITS[unit]`` with ``latency`` and/or issue ``interval`` in format
+    ``fmt`` (None: unchanged; a non-pipelined unit's interval follows its latency)."""
 
-    def __init__(self, unit, fmt, latency):
-        self.unit, self.fmt, self.latency = unit, fmt, latency
+    def __init__(self, unit, fmt, latency, interval=None):
+        self.unit, self.fmt, self.latency, self.interval = unit, fmt, latency, interval
 
     def __enter__(self):
         import dataclasses
-        self.saved = isa.UNITS.get(self.unit)
-        if self.latency is not None and self.saved is not None:
-            u = self.saved
-            iv = u.interval if u.pipelined else {**u.interval, self.fmt: self.latency}
-            isa.UNITS[self.unit] = dataclasses.replace(u, latency={**u.latency, self.fmt: self.latency}, interval=iv)
+        self.saved = u = isa.UNITS.get(self.unit)
+        if u is None:
+            return self
+        lat, iv = dict(u.latency), dict(u.interval)
+        if self.latency is not None:
+            lat[self.fmt] = self.latency
+            if not u.pipelined:
+                iv[self.fmt] = self.latency
+        if self.interval is not None:
+            iv[self.fmt] = self.interval
+        isa.UNITS[self.unit] = dataclasses.replace(u, latency=lat, interval=iv)
         return self
 
     def __exit__(self, *exc):
@@ -158,6 +215,27 @@ def parse_stat(stat):
     design = stat.get("design") or (next(iter(mods.values())) if len(mods) == 1 else {})
     cells = design.get("num_cells_by_type") or {}
     return {col: int(cells.get(cell, 0)) for cell, col in CELL_COLUMNS}
+
+
+def parse_modules(stat, dut):
+    """Per-submodule cell counts of a hierarchical (``-noflatten``) yosys ``stat -json``: for each
+    direct submodule of the wrapped design ``dut`` (yosys module ``top.<dut>.<sub>``), the sum over
+    it and its descendants, and ``<dut> (own logic)`` for the cells of ``top.<dut>`` itself.
+    Returns ``{name: {column: count}}``."""
+    if isinstance(stat, str):
+        stat = json.loads(stat)
+    prefix = f"top.{dut}"
+    out = {}
+    for mod, info in (stat.get("modules") or {}).items():
+        name = mod.lstrip("\\")
+        if name != prefix and not name.startswith(prefix + "."):
+            continue
+        sub = name[len(prefix) + 1:].split(".")[0] if name != prefix else f"{dut} (own logic)"
+        cells = info.get("num_cells_by_type") or {}
+        row = out.setdefault(sub, {col: 0 for _, col in CELL_COLUMNS})
+        for cell, col in CELL_COLUMNS:
+            row[col] += int(cells.get(cell, 0))
+    return out
 
 
 def verilog_registers(text):
@@ -262,6 +340,8 @@ class Result:
     seconds: dict = field(default_factory=dict)    # yosys / nextpnr wall-clock seconds
     command: str = ""
     latency: int | None = None                     # the unit's latency in this build
+    interval: int | None = None                    # the unit's issue interval in this build
+    modules: dict = field(default_factory=dict)    # --hierarchy: submodule -> {column: count}
 
     def as_dict(self):
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -298,9 +378,12 @@ def lut_cells(cells):
 
 
 def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed=8, freq=100.0,
-        build_dir=None, seed=1, nice=True, synth_options="", latency=None):
-    """Synthesise, place and route ``target`` (at ``latency``, default rtl/isa.py's); return a
-    :class:`Result`."""
+        build_dir=None, seed=1, nice=True, synth_options="", latency=None, interval=None,
+        hierarchy=False, pnr=True):
+    """Synthesise, place and route ``target`` (at ``latency`` and issue ``interval``, default
+    rtl/isa.py's); return a :class:`Result`.  ``hierarchy`` keeps the module hierarchy
+    (``synth_ecp5 -noflatten``) and reports the cells per submodule; ``pnr=False`` stops after
+    yosys (no Fmax)."""
     from amaranth.back import verilog
     if fmt not in isa.FORMATS:
         raise FlowError(f"unknown format {fmt!r} (choose from {', '.join(isa.FORMATS)})")
@@ -317,21 +400,26 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     build = Path(build_dir or Path("sim_out") / "synth" / f"{target}-{fmt}-{device}")
     build.mkdir(parents=True, exist_ok=True)
 
-    with with_latency(target, fmt, latency):
-        top = wrap(build_target(target, fmt, latency), target)
+    dut = target.replace("-", "_")
+    with with_latency(target, fmt, latency, interval):
+        top = wrap(build_target(target, fmt, latency), dut)
         chain = top.chain_width
         vtext = verilog.convert(top, name="top", emit_src=False)
     (build / "top.v").write_text(vtext)
-    script = (f"read_verilog top.v\nsynth_ecp5 -top top {synth_options} -json top.json\n"
+    options = (synth_options + " -noflatten").strip() if hierarchy else synth_options
+    script = (f"read_verilog top.v\nsynth_ecp5 -top top {options} -json top.json\n"
               f"tee -q -o stat.json stat -json\n")
     (build / "synth.ys").write_text(script)
     t_yosys = _run([yosys, "-q", "-l", "yosys.log", "synth.ys"], build, "yosys.out", nice)
     cells = parse_stat((build / "stat.json").read_text())
     cells["FF"] = max(0, cells["FF"] - chain - 1)      # the wrapper's shift register and output FF
-    t_pnr = _run([nextpnr, dev.nextpnr, "--package", package, "--speed", str(speed), "--freq", str(freq),
-                  "--seed", str(seed), "--timing-allow-fail", "--json", "top.json", "--report", "report.json"],
-                 build, "nextpnr.log", nice)
-    rep = parse_report((build / "report.json").read_text())
+    modules = parse_modules((build / "stat.json").read_text(), dut) if hierarchy else {}
+    rep, t_pnr = {"fmax": None, "path": None, "utilisation": {}}, 0.0
+    if pnr:
+        t_pnr = _run([nextpnr, dev.nextpnr, "--package", package, "--speed", str(speed), "--freq", str(freq),
+                      "--seed", str(seed), "--timing-allow-fail", "--json", "top.json", "--report", "report.json"],
+                     build, "nextpnr.log", nice)
+        rep = parse_report((build / "report.json").read_text())
     if rep["path"]:
         regs = verilog_registers(vtext)
         rep["path"]["start"] = register_name(rep["path"]["from"], regs, start=True)
@@ -343,11 +431,21 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
                   memories=memory_lines((build / "yosys.log").read_text(errors="replace")),
                   nextpnr_utilisation=rep["utilisation"],
                   seconds={"yosys": round(t_yosys, 1), "nextpnr": round(t_pnr, 1)},
-                  command=f"microasm synth --unit {target} --format {fmt} --device {device} "
-                          f"--package {package} --speed {speed} --freq {freq:g}"
-                          + (f" --latency {latency}" if latency is not None else ""),
+                  command=_command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr),
                   latency=latency if latency is not None else (isa.latency(target, fmt) if target in isa.UNITS
-                                                               else None))
+                                                               else None),
+                  interval=interval if interval is not None else (isa.issue_interval(target, fmt)
+                                                                  if target in isa.UNITS else None),
+                  modules=modules)
+
+
+def _command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr):
+    """The ``microasm synth`` command line that reproduces a run."""
+    extra = [f"--latency {latency}" if latency is not None else "",
+             f"--interval {interval}" if interval is not None else "",
+             "--hierarchy" if hierarchy else "", "" if pnr else "--no-pnr"]
+    return " ".join([f"microasm synth --unit {target} --format {fmt} --device {device} --package {package} "
+                     f"--speed {speed} --freq {freq:g}", *(e for e in extra if e)])
 
 
 def format_table(results):
@@ -369,5 +467,17 @@ def format_table(results):
                          f"{p['delay_ns']:.2f} ns ({p['logic_ns']:.2f} logic, "
                          f"{p['routing_ns']:.2f} routing, {p['levels']} logic levels)")
         notes += [f"{r.target} {r.fmt}: yosys: {m}" for m in r.memories]
-    return "\n".join(lines + ([""] + notes if notes else []))
+    tables = [_module_table(r) for r in results if r.modules]
+    return "\n".join(lines + ([""] + notes if notes else []) + sum(([""] + t for t in tables), []))
+
+
+def _module_table(r):
+    """Lines of the per-submodule table of a ``--hierarchy`` run, largest first."""
+    cols = [c for _, c in CELL_COLUMNS]
+    head = ["submodule", *cols, "LUT cells"]
+    lines = [f"{r.target} {r.fmt} by submodule (-noflatten):", "| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]
+    for name, cells in sorted(r.modules.items(), key=lambda kv: -lut_cells(kv[1])):
+        lines.append("| " + " | ".join([name, *(str(cells[c]) for c in cols), str(lut_cells(cells))]) + " |")
+    return lines
 

@@ -137,3 +137,55 @@ def test_with_latency_replaces_and_restores_the_isa_entry():
     with pytest.raises(synth.FlowError, match="latency of at least 2, not 1"):
         with synth.with_latency("fadd", "binary32", 1):
             synth.build_target("fadd", "binary32", 1)
+
+
+def test_with_latency_sets_an_issue_interval():
+    before = isa.UNITS["cordic"]
+    with synth.with_latency("cordic", "binary32", None, 2):
+        assert isa.issue_interval("cordic", "binary32") == 2
+        assert isa.latency("cordic", "binary32") == before.latency["binary32"]
+        assert isa.issue_interval("cordic", "binary64") == before.interval["binary64"]
+    assert isa.UNITS["cordic"] is before
+
+
+def test_core_nounits_replaces_every_unit_by_a_stand_in():
+    from amaranth.hdl import Fragment
+
+    from rtl.core import UNIT_CLASSES
+    shell = synth.build_target(synth.CORE_NOUNITS, "binary32")
+    assert synth.CORE_NOUNITS in synth.targets()
+    frag = Fragment.get(shell, None)
+    subs = {name: sub for sub, name, _src in frag.subfragments}
+    stand_in = synth._stand_in_class()[0]
+    for uname in UNIT_CLASSES:
+        assert uname in subs
+        assert isinstance(shell._m.submodules[uname], stand_in)
+    assert {"rf", "seq", "alu", "dmem", "ucode"} <= set(subs)
+
+
+def test_stand_in_has_the_unit_signature():
+    from rtl.cordic import Cordic
+    real = Cordic(isa.BINARY32)
+    s = synth._stand_in_class()[0](real)
+    assert dict(s.signature.members) == dict(real.signature.members)
+
+
+def test_parse_modules_sums_each_submodule_tree():
+    def mod(**cells):
+        return {"num_cells_by_type": cells}
+    stat = {"modules": {"\\top": mod(LUT4=9), "\\top.core": mod(LUT4=3, TRELLIS_FF=2),
+                        "\\top.core.rf": mod(LUT4=10, TRELLIS_DPR16X4=4),
+                        "\\top.core.rf.bank": mod(LUT4=5), "\\top.core.seq": mod(CCU2C=7),
+                        "\\top.coreother": mod(LUT4=100)}}
+    rows = synth.parse_modules(stat, "core")
+    assert set(rows) == {"core (own logic)", "rf", "seq"}
+    assert rows["rf"]["LUT4"] == 15 and rows["rf"]["DPR16X4"] == 4 and synth.lut_cells(rows["rf"]) == 23
+    assert rows["seq"]["CCU2C"] == 7 and rows["core (own logic)"]["FF"] == 2
+
+
+@pytest.mark.parametrize("argv", [["--unit", "core", "--interval", "2"], ["--unit", "core-nounits", "--latency", "3"],
+                                  ["--unit", "cordic", "--interval", "0"]])
+def test_cli_interval_and_latency_need_a_unit(argv, capsys):
+    assert main(["synth", *argv]) == 2
+    err = capsys.readouterr().err
+    assert "needs a unit (not the core)" in err and err.count("\n") == 1
