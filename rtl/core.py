@@ -168,6 +168,7 @@ class RAP(wiring.Component):
         self.csr = self._csr_registers()
         m.d.comb += [self.ucode.f_addr.eq(seq.fetch_addr), seq.fetch_data.eq(self.ucode.f_data),
                      seq.start_pc.eq(self.csr[CSR.START_PC]), seq.cycle_limit.eq(self.csr[CSR.CYCLE_LIMIT]),
+                     seq.cycle_limit_next.eq(self._csr_next(CSR.CYCLE_LIMIT)),
                      seq.z.eq(self.alu.z), seq.n.eq(self.alu.n), seq.fcc.eq(self.fcc), self.done.eq(seq.done),
                      self.rf.dbg_en.eq(~seq.busy)]
         self._decode_stage()
@@ -382,6 +383,12 @@ class RAP(wiring.Component):
             m.d.comb += strobe.eq(self.csr_we[CSR.CTRL] & self.bus_wdata[f.lsb])
             self.ctrl[f.name] = strobe
         return regs
+
+    def _csr_next(self, c):
+        """The value RW register ``c`` holds in the next cycle (this cycle's host write included)."""
+        mask = sum(((1 << f.width) - 1) << f.lsb for f in isa.CSR_MAP[c].fields)
+        reg = self.csr[c]
+        return Mux(self.csr_we[c], (self.bus_wdata[:len(reg)] & mask) | (reg & ~mask & ((1 << len(reg)) - 1)), reg)
 
     def _host_control(self):
         """CTRL: START (idle only, else sticky START_IGNORED), ABORT (while running), CLEAR."""

@@ -78,6 +78,7 @@ class Sequencer(wiring.Component):
             "start_pc": In(16),
             "abort": In(1),
             "cycle_limit": In(32),
+            "cycle_limit_next": In(32),     # the value cycle_limit holds in the next cycle
             "fetch_addr": Out(self.abits),
             "fetch_data": In(isa.WORD_BITS),
             "z": In(1),
@@ -138,12 +139,11 @@ class Sequencer(wiring.Component):
 
         # ---- I stage
         iw = i_word
-        limit_hit = Signal()
+        # limit_hit = (cycle_limit != 0) & (cycles >= cycle_limit), registered: computed from the
+        # next values of both (see the cycle counter below), so the issue signal starts at flip-flops
+        limit_hit = Signal(name="limit_hit")
         oor = Signal()
-        m.d.comb += [
-            limit_hit.eq((self.cycle_limit != 0) & (cycles >= self.cycle_limit)),
-            oor.eq(i_valid & (i_pc >= depth)),
-        ]
+        m.d.comb += oor.eq(i_valid & (i_pc >= depth))
         next_pc = Signal(17, name="next_issue_pc")     # the instruction that would issue next
         m.d.comb += next_pc.eq(Mux(i_valid, i_pc, Mux(d_valid, d_pc, f_pc)))
         stop_noissue = Signal()
@@ -226,12 +226,13 @@ class Sequencer(wiring.Component):
         m.d.comb += pend_dec.eq(Mux(pending != 0, pending - 1, 0))
         lat_now = Signal(7)
         m.d.comb += lat_now.eq(Mux(issue, self.pend_lat, 0))
+        self._cycle_counter(m, state, running, stop_noissue, pending, cycles, limit_hit)
 
         with m.Switch(state):
             with m.Case(State.IDLE):
                 with m.If(self.start):
                     m.d.sync += [state.eq(State.RUN), f_pc.eq(self.start_pc), d_valid.eq(0), i_valid.eq(0),
-                                 cycles.eq(0), pending.eq(0), done.eq(0), halt_reason.eq(HaltReason.NONE),
+                                 pending.eq(0), done.eq(0), halt_reason.eq(HaltReason.NONE),
                                  halt_pc.eq(0), abort_req.eq(0)]
                     for k in range(LD):
                         m.d.sync += lstack[k].valid.eq(0)
@@ -259,12 +260,11 @@ class Sequencer(wiring.Component):
                             m.d.sync += halt_reason.eq(HaltReason.HALT)
                     with m.If(stop_noissue):
                         with m.If(pending != 0):
-                            m.d.sync += [cycles.eq(cycles + 1), pending.eq(pending - 1)]
+                            m.d.sync += pending.eq(pending - 1)
                     with m.Else():
-                        m.d.sync += [cycles.eq(cycles + 1),
-                                     pending.eq(Mux(lat_now > pend_dec, lat_now, pend_dec))]
+                        m.d.sync += pending.eq(Mux(lat_now > pend_dec, lat_now, pend_dec))
                 with m.Else():
-                    m.d.sync += [cycles.eq(cycles + 1), pending.eq(Mux(lat_now > pend_dec, lat_now, pend_dec))]
+                    m.d.sync += pending.eq(Mux(lat_now > pend_dec, lat_now, pend_dec))
                     with m.If(redirect):
                         m.d.sync += [f_pc.eq(target), d_valid.eq(0), i_valid.eq(0)]
                     with m.Else():
@@ -289,7 +289,23 @@ class Sequencer(wiring.Component):
                                          lstack[0].last.eq(lstack[0].idx + 2 >= lstack[0].count)]
             with m.Case(State.DRAIN):
                 with m.If(pending != 0):
-                    m.d.sync += [cycles.eq(cycles + 1), pending.eq(pending - 1)]
+                    m.d.sync += pending.eq(pending - 1)
                 with m.Else():
                     m.d.sync += [state.eq(State.IDLE), done.eq(1)]
         return m
+
+    def _cycle_counter(self, m, state, running, stop_noissue, pending, cycles, limit_hit):
+        """``cycles``: cleared by START, +1 in every RUN cycle (except the halt without issue when
+        nothing is pending) and in every DRAIN cycle with results pending.  ``limit_hit`` is the
+        CYCLE_LIMIT test registered: the compares of both possible next counts against the next
+        limit run beside the increment decision, which only selects one of them."""
+        clear, inc = Signal(name="cycles_clear"), Signal(name="cycles_inc")
+        m.d.comb += [clear.eq((state == State.IDLE) & self.start),
+                     inc.eq((running & ~(stop_noissue & (pending == 0))) | ((state == State.DRAIN) & (pending != 0)))]
+        plus1 = Signal(32, name="cycles_plus1")
+        m.d.comb += plus1.eq(cycles + 1)
+        limit = self.cycle_limit_next
+        ge_inc, ge_same = Signal(name="limit_ge_inc"), Signal(name="limit_ge_same")
+        m.d.comb += [ge_inc.eq(plus1 >= limit), ge_same.eq(cycles >= limit)]
+        m.d.sync += [cycles.eq(Mux(clear, 0, Mux(inc, plus1, cycles))),
+                     limit_hit.eq((limit != 0) & ~clear & Mux(inc, ge_inc, ge_same))]
