@@ -38,6 +38,8 @@ def register(subparsers):
     p.add_argument("--seed", type=_int, default=1, help="placer seed (default 1)")
     p.add_argument("--synth-options", default="", metavar="TEXT",
                    help="extra synth_ecp5 options, e.g. '-no-rw-check' (default none)")
+    p.add_argument("--pnr-options", default="", metavar="TEXT",
+                   help="extra nextpnr-ecp5 options, e.g. '--router router2' (default none)")
     p.add_argument("--build-dir", default=None, metavar="DIR",
                    help="build folder (default sim_out/synth/UNIT-FORMAT-DEVICE)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -89,7 +91,7 @@ def _synth(args):
         result = synth.run(args.unit, args.format, device=args.device, package=args.package, speed=args.speed,
                            freq=args.freq, build_dir=args.build_dir, seed=args.seed,
                            synth_options=args.synth_options, latency=args.latency, interval=args.interval,
-                           hierarchy=args.hierarchy, pnr=args.pnr)
+                           hierarchy=args.hierarchy, pnr=args.pnr, pnr_options=args.pnr_options)
     except synth.FlowError as exc:
         raise UsageError(str(exc)) from None
     if args.json:

@@ -105,8 +105,15 @@ class AddressALU(wiring.Component):
             with m.If(stride_we & (self.i_d == k)):
                 m.d.sync += st[k].eq(self.i_imm)
 
-        # ---- decode stage: address generation
-        base = Signal(16)
-        m.d.comb += base.eq(Array(ar_next)[self.d_ar])
-        m.d.comb += self.d_addr.eq(base + self.d_off + Mux(self.d_mode == AddrMode.INDEXED, self.d_li, 0))
+        # ---- decode stage: address generation.  The base is ar_next[d_ar], selected as "this
+        # cycle's ALU result, else its post-increment, else the register" after one 8:1 multiplexer
+        # of the registers, so the ALU adder feeds a 3:1 multiplexer and not the 8:1 one; the
+        # offset sum is formed beside it, so one adder follows the base.
+        hit_alu, hit_pinc = Signal(name="d_base_alu"), Signal(name="d_base_pinc")
+        m.d.comb += [hit_alu.eq(alu_we & (self.i_d == self.d_ar)),
+                     hit_pinc.eq(pinc_we & (self.i_ar == self.d_ar))]
+        base, offset = Signal(16, name="d_base"), Signal(16, name="d_offset")
+        m.d.comb += [base.eq(Mux(hit_alu, res, Mux(hit_pinc, pinc_val, ar_a[self.d_ar]))),
+                     offset.eq(self.d_off + Mux(self.d_mode == AddrMode.INDEXED, self.d_li, 0))]
+        m.d.comb += self.d_addr.eq(base + offset)
         return m

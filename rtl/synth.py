@@ -379,11 +379,11 @@ def lut_cells(cells):
 
 def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed=8, freq=100.0,
         build_dir=None, seed=1, nice=True, synth_options="", latency=None, interval=None,
-        hierarchy=False, pnr=True):
+        hierarchy=False, pnr=True, pnr_options=""):
     """Synthesise, place and route ``target`` (at ``latency`` and issue ``interval``, default
     rtl/isa.py's); return a :class:`Result`.  ``hierarchy`` keeps the module hierarchy
     (``synth_ecp5 -noflatten``) and reports the cells per submodule; ``pnr=False`` stops after
-    yosys (no Fmax)."""
+    yosys (no Fmax); ``pnr_options`` are extra nextpnr options (e.g. ``--router router2``)."""
     from amaranth.back import verilog
     if fmt not in isa.FORMATS:
         raise FlowError(f"unknown format {fmt!r} (choose from {', '.join(isa.FORMATS)})")
@@ -417,7 +417,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     rep, t_pnr = {"fmax": None, "path": None, "utilisation": {}}, 0.0
     if pnr:
         t_pnr = _run([nextpnr, dev.nextpnr, "--package", package, "--speed", str(speed), "--freq", str(freq),
-                      "--seed", str(seed), "--timing-allow-fail", "--json", "top.json", "--report", "report.json"],
+                      "--seed", str(seed), "--timing-allow-fail", *pnr_options.split(), "--json", "top.json",
+                      "--report", "report.json"],
                      build, "nextpnr.log", nice)
         rep = parse_report((build / "report.json").read_text())
     if rep["path"]:
@@ -431,7 +432,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
                   memories=memory_lines((build / "yosys.log").read_text(errors="replace")),
                   nextpnr_utilisation=rep["utilisation"],
                   seconds={"yosys": round(t_yosys, 1), "nextpnr": round(t_pnr, 1)},
-                  command=_command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr),
+                  command=_command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr,
+                                   pnr_options),
                   latency=latency if latency is not None else (isa.latency(target, fmt) if target in isa.UNITS
                                                                else None),
                   interval=interval if interval is not None else (isa.issue_interval(target, fmt)
@@ -439,11 +441,12 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
                   modules=modules)
 
 
-def _command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr):
+def _command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr, pnr_options=""):
     """The ``microasm synth`` command line that reproduces a run."""
     extra = [f"--latency {latency}" if latency is not None else "",
              f"--interval {interval}" if interval is not None else "",
-             "--hierarchy" if hierarchy else "", "" if pnr else "--no-pnr"]
+             "--hierarchy" if hierarchy else "", "" if pnr else "--no-pnr",
+             f"--pnr-options '{pnr_options}'" if pnr_options else ""]
     return " ".join([f"microasm synth --unit {target} --format {fmt} --device {device} --package {package} "
                      f"--speed {speed} --freq {freq:g}", *(e for e in extra if e)])
 

@@ -189,3 +189,13 @@ def test_cli_interval_and_latency_need_a_unit(argv, capsys):
     assert main(["synth", *argv]) == 2
     err = capsys.readouterr().err
     assert "needs a unit (not the core)" in err and err.count("\n") == 1
+
+
+def test_command_line_reproduces_the_options():
+    cmd = synth._command("cordic", "binary32", "LFE5U-85F", "CABGA381", 8, 100.0, 32, 2, True, False,
+                         "--router router2")
+    for part in ("--unit cordic", "--latency 32", "--interval 2", "--hierarchy", "--no-pnr",
+                 "--pnr-options '--router router2'"):
+        assert part in cmd
+    assert "--interval" not in synth._command("core", "binary32", "LFE5U-85F", "CABGA381", 8, 100.0,
+                                              None, None, False, True)
