@@ -23,9 +23,7 @@ start: ld f1, [a]
        nop
        add f4, f1, f2 | mul f5, f3, f1
        div f6, f1, f2
-       nop
-       nop
-       st f4, [4]
+""" + "       nop\n" * (max(isa.latency("fadd"), isa.latency("fmul")) - 2) + """       st f4, [4]
        st f5, [5]
        halt
 """
