@@ -35,10 +35,7 @@ start: ld f1, [a]
        nop
        nop
        add f3, f1, f2 | mul f4, f1, f2
-       nop
-       nop
-       nop
-       st f3, [2]
+""" + "       nop\n" * (max(isa.latency("fadd"), isa.latency("fmul") - 1) - 1) + """       st f3, [2]
        st f4, [3]
        halt
 """
