@@ -132,9 +132,12 @@ class SimLine:
         self.outq.clear()
 
 
-def _image(name):
-    probe = assemble_file(EXAMPLES / name)
-    return assemble_file(EXAMPLES / name, ucode_depth=_pow2(len(probe.ucode)), dmem_depth=_pow2(len(probe.data)))
+def _image(name, fmt="binary32"):
+    """The example in the smallest power-of-two memories that hold it (its length follows the ISA's
+    latencies)."""
+    probe = assemble_file(EXAMPLES / name, fmt=fmt)
+    return assemble_file(EXAMPLES / name, fmt=fmt, ucode_depth=_pow2(len(probe.ucode)),
+                         dmem_depth=_pow2(len(probe.data)))
 
 
 def _same(res, ref):
@@ -162,7 +165,7 @@ def test_examples_over_bridge_match_iss(name):
 @pytest.mark.slow
 def test_binary64_over_bridge_matches_iss():
     """Two 32-bit lanes per word: data bursts of stride 1, registers read lane by lane."""
-    img = assemble_file(EXAMPLES / "matvec6.uasm", fmt="binary64", ucode_depth=32, dmem_depth=64)
+    img = _image("matvec6.uasm", fmt="binary64")
     _same(run_image(SerialBridge(_line_for(img), resync_seconds=0), img), run_iss(img))
 
 
