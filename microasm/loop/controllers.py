@@ -16,6 +16,7 @@ from golden import robot_scalar as rs
 from golden.plant import fast_robot
 
 from .config import LoopConfig, LoopError, gains
+from .dynamics import compile_controller
 
 __all__ = ["Sense", "Output", "ReferenceController", "SessionController", "seraji_params", "SERAJI_DEFAULTS",
            "SERAJI_ROBOT_GAINS",
@@ -138,8 +139,10 @@ class _Common:
 class ReferenceController(_Common):
     """float64 controller mathematics (:mod:`golden.robot`), LE terms refreshed every k periods."""
 
-    def __init__(self, cfg, robot, rows, q0, R0):
+    def __init__(self, cfg, robot, rows, q0, R0, model=compile_controller):
         super().__init__(cfg, fast_robot(robot), rows, q0, R0)
+        self.model = model(self.robot)
+        self.h = self.horizons() if self.midpoint else {"h_tau": 0.0, "h_le": 0.0}
         self.le = None
         m = len(self.rows)
         if cfg.controller == "seraji":
@@ -153,35 +156,39 @@ class ReferenceController(_Common):
         """LE torque; with k = 1 the terms are those of this very sample, i.e. RNEA.  With option
         ``midpoint`` (no cycle count: the torque acts at the sample, or a period later with timing
         ``next``) M, C, g are those of q + h_le q' and the velocity terms use q' + h_tau q''."""
-        h = self.horizons() if self.midpoint else {"h_tau": 0.0, "h_le": 0.0}
-        qd_m = qd + h["h_tau"] * qdd
+        h_tau, h_le = self.h["h_tau"], self.h["h_le"]
+        qd_m = [a + h_tau * b for a, b in zip(qd.tolist(), qdd.tolist())]
+        q_m = [a + h_le * b for a, b in zip(q.tolist(), qd.tolist())]
         if self.cfg.k == 1:
-            return np.asarray(rs.rnea(self.robot, list(q + h["h_le"] * qd), list(qd_m), list(qdd)))
+            return np.array(self.model.rnea(q_m, qd_m, qdd.tolist()))
         if n % self.cfg.k == 0 or self.le is None:
-            self.le = ref.le_terms(self.robot, q + h["h_le"] * qd)
-        return ref.le_accumulate(self.le["M"], self.le["C"], self.le["g"], qd_m, qdd)["tau"]
+            self.le = ref.le_terms(self.robot, np.array(q_m))
+        return ref.le_accumulate(self.le["M"], self.le["C"], self.le["g"], np.array(qd_m), qdd)["tau"]
 
     def _prescribed_qdd(self, s: Sense):
-        T34, _ = rs.fk(self.robot, list(s.q))
-        J, jdq = rs.jacobian(self.robot, list(s.q), list(s.qd))
-        J, jdq = np.asarray(J), np.asarray(jdq)
-        xe, xe_b, xde = (np.asarray(v) for v in rs.cartesian_error(T34, s.Td[:3].tolist(), J.tolist(),
-                                                                       list(s.qd), list(s.vd)))
+        q, qd = s.q.tolist(), s.qd.tolist()
+        T34, J, jdq, xe, xe_b, xde = self.model.sample(q, qd, s.Td[:3].ravel().tolist(), s.vd.tolist())
         if self.cfg.frame == "tool":
             R = np.asarray(T34)[:, :3]
-            xdd = _rot6(R, self.A * xe + self.B * _rot6(R.T, xde))
+            xdd = _rot6(R, self.A * np.asarray(xe) + self.B * _rot6(R.T, np.asarray(xde))).tolist()
         else:
-            xdd = self.A * xe_b + self.B * xde
+            xdd = [a * e + b * v for a, e, b, v in zip(self.A.tolist(), xe_b, self.B.tolist(), xde)]
         if self.cfg.feedforward:
-            xdd = xdd + s.ad
+            xdd = [x + a for x, a in zip(xdd, s.ad.tolist())]
         r = self.rows
-        qdd, _, lam2 = ref.solve_acceleration(J[r], (xdd - jdq)[r])
+        qdd, _, lam2 = self._solve(J, jdq, xdd)
         if self.midpoint:             # J, J' q' at the state predicted to the middle of the hold
-            h = self.horizons()["h_tau"]
-            J, jdq = (np.asarray(v) for v in rs.jacobian(self.robot, list(s.q + h * s.qd + 0.5 * h * h * qdd),
-                                                          list(s.qd + h * qdd)))
-            qdd, _, lam2 = ref.solve_acceleration(J[r], (xdd - jdq)[r])
-        return qdd, J, {"lambda2": lam2}
+            h = self.h["h_tau"]
+            hh = 0.5 * h * h
+            J, jdq = self.model.jacobian([a + h * b + hh * c for a, b, c in zip(q, qd, qdd.tolist())],
+                                         [b + h * c for b, c in zip(qd, qdd.tolist())])
+            qdd, _, lam2 = self._solve(J, jdq, xdd)
+        return qdd, np.array(J), {"lambda2": lam2}
+
+    def _solve(self, J, jdq, xdd):
+        """Eq. 22 on the task rows: J q'' = x''_cmd - J' q' (``golden.robot.solve_acceleration``)."""
+        r = self.rows
+        return ref.solve_acceleration(np.array(J)[r], np.array([x - a for x, a in zip(xdd, jdq)])[r])
 
     def period(self, n: int, s: Sense) -> Output:
         c = self.cfg.controller
