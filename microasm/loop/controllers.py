@@ -175,7 +175,6 @@ class ReferenceController(_Common):
             xdd = [a * e + b * v for a, e, b, v in zip(self.A.tolist(), xe_b, self.B.tolist(), xde)]
         if self.cfg.feedforward:
             xdd = [x + a for x, a in zip(xdd, s.ad.tolist())]
-        r = self.rows
         qdd, _, lam2 = self._solve(J, jdq, xdd)
         if self.midpoint:             # J, J' q' at the state predicted to the middle of the hold
             h = self.h["h_tau"]
