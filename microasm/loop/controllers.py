@@ -162,8 +162,8 @@ class ReferenceController(_Common):
         if self.cfg.k == 1:
             return np.array(self.model.rnea(q_m, qd_m, qdd.tolist()))
         if n % self.cfg.k == 0 or self.le is None:
-            self.le = ref.le_terms(self.robot, np.array(q_m))
-        return ref.le_accumulate(self.le["M"], self.le["C"], self.le["g"], np.array(qd_m), qdd)["tau"]
+            self.le = self.model.le_terms(q_m)
+        return np.array(self.model.le_accumulate(*self.le, qd_m, qdd.tolist()))
 
     def _prescribed_qdd(self, s: Sense):
         q, qd = s.q.tolist(), s.qd.tolist()
