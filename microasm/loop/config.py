@@ -31,7 +31,7 @@ TRAJECTORIES = {
     "circle": "circle in a base plane with a superimposed orientation oscillation",
 }
 ENGINES = {
-    "reference": "float64 controller mathematics (golden.robot), no cycle count (torque applied at the sample)",
+    "reference": "float64 controller mathematics (compiled per robot), no cycle count (torque applied at the sample)",
     "float64": "the linked control program's float64 twin: the engines' protocol and cycle counts",
     "iss": "the control program on the instruction-set simulator",
     "amaranth": "the control program on the Amaranth RTL simulator (slow)",

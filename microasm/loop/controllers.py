@@ -137,7 +137,9 @@ class _Common:
 
 
 class ReferenceController(_Common):
-    """float64 controller mathematics (:mod:`golden.robot`), LE terms refreshed every k periods."""
+    """float64 controller mathematics, LE terms refreshed every k periods: the kinematics, Jacobian,
+    RNEA and LE terms of ``model`` (default :func:`~microasm.loop.dynamics.compile_controller`,
+    compiled once per robot), the solve of :func:`golden.robot.solve_acceleration`."""
 
     def __init__(self, cfg, robot, rows, q0, R0, model=compile_controller):
         super().__init__(cfg, fast_robot(robot), rows, q0, R0)
