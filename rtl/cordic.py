@@ -35,6 +35,9 @@ from rtl import isa
 __all__ = ["Cordic", "IPC"]
 
 IPC = 2   # CORDIC iterations per pipeline stage
+ESC = signed(16)   # the exponents inside the unit
+# the operation's metadata that rides along every stage
+_KEEP = ("valid", "is_at", "is_cos", "is_sc2", "ftz", "special", "sp_r1", "sp_r2", "sp_f1", "sa", "sx")
 
 
 def _bitlen(m, v, name="bl"):
@@ -148,53 +151,40 @@ class Cordic(wiring.Component):
             prev, prev_done = regs, busy & (cnt == R)
         return dict(prev, valid=prev_done)
 
-    def elaborate(self, platform):
-        m = Module()
-        fmt, P = self.fmt, self.P
-        w, eb, fb, p = fmt.width, fmt.exp_bits, fmt.frac_bits, fmt.precision
-        W, F, Ft = P.W, P.F, P.Ft
-        NX, UF, NV = g.NX, g.UF, g.NV
-        nreg = [0]
+    # ---- pipeline helpers ----------------------------------------------------------------------
+    def _stage(self, d):
+        """Register every entry of the dict d (one pipeline register, ``p<k>_<name>``)."""
+        self._nreg += 1
+        out = {}
+        for k, v in d.items():
+            s = Signal(v.shape(), name=f"p{self._nreg}_{k}")
+            self._m.d.sync += s.eq(v)
+            out[k] = s
+        return out
 
-        def stage(d):
-            """Register every entry of the dict d (one pipeline register)."""
-            nreg[0] += 1
-            out = {}
-            for k, v in d.items():
-                s = Signal(v.shape(), name=f"p{nreg[0]}_{k}")
-                m.d.sync += s.eq(v)
-                out[k] = s
-            return out
+    @staticmethod
+    def _keep(s):
+        """The operation's metadata that rides along every stage (op, specials, signs)."""
+        return {k: s[k] for k in _KEEP}
 
-        ESC = signed(16)
+    def _unpack(self, v):
+        fmt = self.fmt
+        w, eb, fb = fmt.width, fmt.exp_bits, fmt.frac_bits
+        s, e, f = v[w - 1], v[fb:fb + eb], v[:fb]
+        is_max = e == (1 << eb) - 1
+        nan = is_max & (f != 0)
+        snan = nan & ~f[fb - 1]
+        inf = is_max & (f == 0)
+        sub = (e == 0) & (f != 0) & ~self.i_ftz
+        zero = (e == 0) & ~sub
+        return s, e, f, nan, snan, inf, zero, sub
 
-        # ---------------- A: unpack, classify, specials ----------------
-        a, b = self.i_a, self.i_b
-        op = self.i_op
-        ftz = self.i_ftz
-        emask = (1 << eb) - 1
-
-        def unpack(v):
-            s = v[w - 1]
-            e = v[fb:fb + eb]
-            f = v[:fb]
-            is_max = e == emask
-            nan = is_max & (f != 0)
-            snan = nan & ~f[fb - 1]
-            inf = is_max & (f == 0)
-            sub = (e == 0) & (f != 0) & ~ftz
-            zero = (e == 0) & ~sub
-            return s, e, f, nan, snan, inf, zero, sub
-
-        sa, ea, fa, a_nan, a_snan, a_inf, a_zero, a_sub = unpack(a)
-        sb_, eb_, fb_, b_nan, b_snan, b_inf, b_zero, b_sub = unpack(b)
-        is_at = op == isa.XOp.ATAN2
-        is_cos = op == isa.XOp.COS
-        is_sc2 = op == isa.XOp.SINCOS
-        qnan = fmt.default_nan
-        one = P.ONE
-
-        # sin/cos specials: (sin bits, sin flags, cos bits, cos flags)
+    # ---- A: unpack, classify, specials, 2/pi window offset ---------------------------------------
+    def _sincos_specials(self, m, ua):
+        """IEEE/C99 results of sin and cos for NaN, infinity, zero and tiny x."""
+        P, w, NX, UF, NV = self.P, self.fmt.width, g.NX, g.UF, g.NV
+        sa, ea, _, a_nan, a_snan, a_inf, a_zero, a_sub = ua
+        qnan, one = self.fmt.default_nan, P.ONE
         tiny_x = ea < (P.bias - P.T)
         sc_sp = Signal(name="sc_special")
         s_bits, s_fl, c_bits, c_fl = (Signal(w, name="sp_sin"), Signal(5, name="sp_sinf"),
@@ -207,13 +197,18 @@ class Cordic(wiring.Component):
         with m.Elif(a_zero):
             m.d.comb += [sc_sp.eq(1), s_bits.eq(Cat(Const(0, w - 1), sa)), c_bits.eq(one)]
         with m.Elif(tiny_x):
-            m.d.comb += [sc_sp.eq(1), s_bits.eq(a), c_bits.eq(one),
+            m.d.comb += [sc_sp.eq(1), s_bits.eq(self.i_a), c_bits.eq(one),
                          s_fl.eq(Mux(a_sub, NX | UF, NX)), c_fl.eq(NX)]
+        return sc_sp, s_bits, s_fl, c_bits, c_fl
 
-        # atan2 specials
+    def _atan2_specials(self, m, ua, ub):
+        """IEEE/C99 results of atan2 for NaN, zero and infinite operands."""
+        P, w, NX, NV = self.P, self.fmt.width, g.NX, g.NV
+        sy, _, _, a_nan, a_snan, a_inf, a_zero, _ = ua
+        sx, _, _, b_nan, b_snan, b_inf, b_zero, _ = ub
+        qnan = self.fmt.default_nan
         at_sp = Signal(name="at_special")
         at_bits, at_fl = Signal(w, name="sp_at"), Signal(5, name="sp_atf")
-        sy, sx = sa, sb_
         ysign = Cat(Const(0, w - 1), sy)
         with m.If(a_nan | b_nan):
             m.d.comb += [at_sp.eq(1), at_bits.eq(qnan), at_fl.eq(Mux(a_snan | b_snan, NV, 0))]
@@ -226,46 +221,56 @@ class Cordic(wiring.Component):
             m.d.comb += [at_sp.eq(1), at_bits.eq(ysign | P.K_PIO2), at_fl.eq(NX)]
         with m.Elif(b_inf):
             m.d.comb += [at_sp.eq(1), at_bits.eq(Mux(sx, ysign | P.K_PI, ysign)), at_fl.eq(Mux(sx, NX, 0))]
+        return at_sp, at_bits, at_fl
 
+    def _stage_a(self, m):
+        fmt, P = self.fmt, self.P
+        fb, p = fmt.frac_bits, fmt.precision
+        ua, ub = self._unpack(self.i_a), self._unpack(self.i_b)
+        sa, ea, fa, _, _, _, _, a_sub = ua
+        sb_, eb_, fb_, _, _, _, _, b_sub = ub
+        op = self.i_op
+        is_at, is_cos, is_sc2 = op == isa.XOp.ATAN2, op == isa.XOp.COS, op == isa.XOp.SINCOS
+        sc_sp, s_bits, s_fl, c_bits, c_fl = self._sincos_specials(m, ua)
+        at_sp, at_bits, at_fl = self._atan2_specials(m, ua, ub)
         special = Mux(is_at, at_sp, sc_sp)
         sp_r1 = Mux(is_at, at_bits, Mux(is_cos, c_bits, s_bits))
         sp_f1 = Mux(is_at, at_fl, Mux(is_cos, c_fl, Mux(is_sc2, s_fl | c_fl, s_fl)))
-
         # Payne-Hanek window offset lo = N2P - E - Ft - p - g, E = ea - bias - fb
-        LOC = P.N2P + P.bias + fb - Ft - p - P.g
-        lo_w = (LOC + 1).bit_length()
-        lo = Signal(lo_w, name="lo")
+        LOC = P.N2P + P.bias + fb - P.Ft - p - P.g
+        lo = Signal((LOC + 1).bit_length(), name="lo")
         m.d.comb += lo.eq(LOC - ea)
+        return self._stage(dict(valid=self.i_valid, is_at=is_at, is_cos=is_cos, is_sc2=is_sc2, ftz=self.i_ftz,
+                                special=special, sp_r1=sp_r1, sp_r2=c_bits, sp_f1=sp_f1,
+                                sa=sa, sx=sb_, lo=lo, M=Cat(fa, Const(1, 1)),
+                                ea=ea, fa=fa, a_sub=a_sub, eb=eb_, fb=fb_, b_sub=b_sub))
 
-        s = stage(dict(valid=self.i_valid, is_at=is_at, is_cos=is_cos, is_sc2=is_sc2, ftz=ftz,
-                       special=special, sp_r1=sp_r1, sp_r2=c_bits, sp_f1=sp_f1,
-                       sa=sa, sx=sx, lo=lo, M=Cat(fa, Const(1, 1)),
-                       ea=ea, fa=fa, a_sub=a_sub, eb=eb_, fb=fb_, b_sub=b_sub))
+    # ---- B: 2/pi window, normalise atan2 operands ----------------------------------------------
+    def _normalise_operand(self, m, e, f, sub):
+        P, p = self.P, self.fmt.precision
+        bl = _bitlen(m, f)
+        sh = Signal(range(p + 1), name="nsh")
+        m.d.comb += sh.eq(p - bl)
+        mant = Signal(p, name="nm")
+        eu = Signal(ESC, name="neu")
+        with m.If(sub):
+            m.d.comb += [mant.eq(f << sh), eu.eq(P.emin - sh)]
+        with m.Else():
+            m.d.comb += [mant.eq(Cat(f, Const(1, 1))), eu.eq(e - P.bias)]
+        return eu, mant
 
-        # ---------------- B: window, normalise atan2 operands ----------------
+    def _stage_b(self, m, s):
+        P = self.P
         C2P = Const(P.C2P, P.N2P + P.Lw + 1)
         win = Signal(P.Lw, name="win")
         m.d.comb += win.eq((C2P >> s["lo"])[:P.Lw])
+        ey, my = self._normalise_operand(m, s["ea"], s["fa"], s["a_sub"])
+        ex, mx = self._normalise_operand(m, s["eb"], s["fb"], s["b_sub"])
+        return self._stage(dict(self._keep(s), M=s["M"], win=win, ey=ey, my=my, ex=ex, mx=mx))
 
-        def normalise(e, f, sub):
-            bl = _bitlen(m, f)
-            sh = Signal(range(p + 1), name="nsh")
-            m.d.comb += sh.eq(p - bl)
-            mant = Signal(p, name="nm")
-            eu = Signal(ESC, name="neu")
-            with m.If(sub):
-                m.d.comb += [mant.eq(f << sh), eu.eq(P.emin - sh)]
-            with m.Else():
-                m.d.comb += [mant.eq(Cat(f, Const(1, 1))), eu.eq(e - P.bias)]
-            return eu, mant
-
-        ey, my = normalise(s["ea"], s["fa"], s["a_sub"])
-        ex, mx = normalise(s["eb"], s["fb"], s["b_sub"])
-        keep = {k: s[k] for k in ("valid", "is_at", "is_cos", "is_sc2", "ftz", "special", "sp_r1", "sp_r2",
-                                  "sp_f1", "sa", "sx")}
-        s = stage(dict(keep, M=s["M"], win=win, ey=ey, my=my, ex=ex, mx=mx))
-
-        # ---------------- C: partial products; atan2 exponents ----------------
+    # ---- C: partial products of the reduction; atan2 exponent difference ----------------------
+    def _stage_c(self, m, s):
+        P, W = self.P, self.P.W
         h = P.Lw // 2
         p_lo = s["M"] * s["win"][:h]
         p_hi = s["M"] * s["win"][h:]
@@ -281,14 +286,16 @@ class Cordic(wiring.Component):
 
         shx = clamp_sh(emax - s["ex"])
         shy = clamp_sh(emax - s["ey"])
-        keep = {k: s[k] for k in keep}
-        s = stage(dict(keep, p_lo=p_lo, p_hi=p_hi, d=d, tiny_at=tiny_at, shx=shx, shy=shy,
-                       mx=s["mx"], my=s["my"]))
+        return self._stage(dict(self._keep(s), p_lo=p_lo, p_hi=p_hi, d=d, tiny_at=tiny_at, shx=shx, shy=shy,
+                                mx=s["mx"], my=s["my"]))
 
-        # ---------------- D: reduction sum; align atan2 operands ----------------
-        X = Signal(Ft + 2, name="X")
+    # ---- D: reduction sum |x| 2/pi mod 4; align atan2 operands --------------------------------
+    def _stage_d(self, m, s):
+        P, W, p = self.P, self.P.W, self.fmt.precision
+        h = P.Lw // 2
+        X = Signal(P.Ft + 2, name="X")
         m.d.comb += X.eq(((s["p_hi"] << h) + s["p_lo"]) >> (p + P.g))
-        sh_in = F - p + 1
+        sh_in = P.F - p + 1
         ax0 = Signal(W, name="ax0")
         ay0 = Signal(W, name="ay0")
         with m.If(s["tiny_at"]):
@@ -296,10 +303,11 @@ class Cordic(wiring.Component):
         with m.Else():
             m.d.comb += [ax0.eq((s["mx"] << (sh_in - 1)) >> s["shx"]),
                          ay0.eq((s["my"] << (sh_in - 1)) >> s["shy"])]
-        keep = {k: s[k] for k in keep}
-        s = stage(dict(keep, X=X, d=s["d"], tiny_at=s["tiny_at"], ax0=ax0, ay0=ay0))
+        return self._stage(dict(self._keep(s), X=X, d=s["d"], tiny_at=s["tiny_at"], ax0=ax0, ay0=ay0))
 
-        # ---------------- E: quadrant, t, tiny-r test, lzc ----------------
+    # ---- E: quadrant, reduced argument t, tiny-r test, leading zeros of |t| --------------------
+    def _stage_e(self, m, s):
+        P, Ft = self.P, self.P.Ft
         L = s["X"][:Ft]
         qi = s["X"][Ft:Ft + 2]
         neg_t = L[Ft - 1]
@@ -309,11 +317,13 @@ class Cordic(wiring.Component):
         tiny_r = tmag < (1 << (Ft - P.T - 1))
         tsh = Signal(range(Ft + 2), name="tsh")
         m.d.comb += tsh.eq(Ft + 1 - _bitlen(m, tmag))
-        keep = {k: s[k] for k in keep}
-        s = stage(dict(keep, q=q, neg_t=neg_t, tmag=tmag, tiny_r=tiny_r, tsh=tsh, d=s["d"],
-                       tiny_at=s["tiny_at"], ax0=s["ax0"], ay0=s["ay0"]))
+        return self._stage(dict(self._keep(s), q=q, neg_t=neg_t, tmag=tmag, tiny_r=tiny_r, tsh=tsh, d=s["d"],
+                                tiny_at=s["tiny_at"], ax0=s["ax0"], ay0=s["ay0"]))
 
-        # ---------------- F: datapath mode and initial vector ----------------
+    # ---- F: datapath mode and initial vector (x0, y0, z0) --------------------------------------
+    def _stage_f(self, m, s):
+        """Returns the stage and the names of the metadata the CORDIC stages carry along."""
+        P, W, F, Ft = self.P, self.P.W, self.P.F, self.P.Ft
         tnorm = Signal(Ft + 1, name="tnorm")
         m.d.comb += tnorm.eq(s["tmag"] << s["tsh"])
         mode = Signal(2, name="mode")
@@ -327,56 +337,56 @@ class Cordic(wiring.Component):
             m.d.comb += [mode.eq(g.MODE_SC_TINY), x0.eq(P.PIO2F), y0.eq(0), z0.eq(tnorm >> (Ft - F))]
         with m.Else():
             m.d.comb += [mode.eq(g.MODE_SC), x0.eq(P.KF), y0.eq(0), z0.eq(s["tmag"] >> (Ft - F))]
-        keep = {k: s[k] for k in keep}
-        meta = dict(keep, q=s["q"], neg_t=s["neg_t"], tsh=Mux(s["tiny_r"], s["tsh"], 0), d=s["d"], mode=mode)
-        s = stage(dict(meta, x=x0, y=y0, z=z0))
+        meta = dict(self._keep(s), q=s["q"], neg_t=s["neg_t"], tsh=Mux(s["tiny_r"], s["tsh"], 0), d=s["d"],
+                    mode=mode)
+        return self._stage(dict(meta, x=x0, y=y0, z=z0)), list(meta)
 
-        # ---------------- CORDIC stages ----------------
-        s = self._iterations(m, s, list(meta), stage)
-        if self.interval > 1:        # folded: N/IPC cycles through the stages' own registers
-            nreg[0] += self.P.N // IPC
+    # ---- P1: magnitudes, exponents and signs per quadrant and op; bit lengths ------------------
+    def _absw(self, m, v):
+        r = Signal(self.P.W, name="absv")
+        m.d.comb += r.eq(Mux(v[self.P.W - 1], -v, v))
+        return r
 
-        # ---------------- P1: magnitudes, exponents, signs ----------------
-        def absw(v):
-            r = Signal(W, name="absv")
-            m.d.comb += r.eq(Mux(v[W - 1], -v, v))
-            return r
-
-        xn, yn, zn = s["x"], s["y"], s["z"]
-        md = s["mode"]
-        sc_tiny = md == g.MODE_SC_TINY
-        smag = absw(yn)
-        cmag = Signal(W, name="cmag")
-        m.d.comb += cmag.eq(Mux(sc_tiny, 1 << F, absw(xn)))
+    def _sincos_results(self, m, s):
+        """(magnitude, exponent, sign) of sin and of cos from the final vector and the quadrant."""
+        F = self.P.F
+        sc_tiny = s["mode"] == g.MODE_SC_TINY
+        smag = self._absw(m, s["y"])
+        cmag = Signal(self.P.W, name="cmag")
+        m.d.comb += cmag.eq(Mux(sc_tiny, 1 << F, self._absw(m, s["x"])))
         s_esc = Signal(ESC, name="s_esc")
         m.d.comb += s_esc.eq(-F - s["tsh"])
         c_esc = -F
-        q = s["q"]
+        q, nt = s["q"], s["neg_t"]
         odd = q[0]
-        nt = s["neg_t"]
         sin_sign = s["sa"] ^ Mux(q == 0, nt, Mux(q == 1, 0, Mux(q == 2, ~nt, 1)))
         cos_sign = Mux(q == 0, 0, Mux(q == 1, ~nt, Mux(q == 2, 1, nt)))
-        sin_mag = Mux(odd, cmag, smag)
-        sin_e = Mux(odd, c_esc, s_esc)
-        cos_mag = Mux(odd, smag, cmag)
-        cos_e = Mux(odd, s_esc, c_esc)
-        # atan2
-        at_tiny = md == g.MODE_AT_TINY
+        return ((Mux(odd, cmag, smag), Mux(odd, c_esc, s_esc), sin_sign),
+                (Mux(odd, smag, cmag), Mux(odd, s_esc, c_esc), cos_sign))
+
+    def _atan2_result(self, m, s):
+        P, W, F = self.P, self.P.W, self.P.F
+        at_tiny = s["mode"] == g.MODE_AT_TINY
         atv = Signal(signed(W + 1), name="atv")
-        m.d.comb += atv.eq(Mux(~at_tiny & s["sx"], P.PIF - zn, zn))
+        m.d.comb += atv.eq(Mux(~at_tiny & s["sx"], P.PIF - s["z"], s["z"]))
         at_mag = Signal(W, name="at_mag")
         m.d.comb += at_mag.eq(Mux(atv[W], -atv, atv))
         at_e = Signal(ESC, name="at_e")
         m.d.comb += at_e.eq(Mux(at_tiny, -F + s["d"], -F))
+        return at_mag, at_e
 
+    def _stage_p1(self, m, s):
+        W = self.P.W
+        (sin_mag, sin_e, sin_sign), (cos_mag, cos_e, cos_sign) = self._sincos_results(m, s)
+        at_mag, at_e = self._atan2_result(m, s)
         r1_mag = Mux(s["is_at"], at_mag, Mux(s["is_cos"], cos_mag, sin_mag))
         r1_e = Mux(s["is_at"], at_e, Mux(s["is_cos"], cos_e, sin_e))
         r1_s = Mux(s["is_at"], s["sa"], Mux(s["is_cos"], cos_sign, sin_sign))
-        keep = {k: s[k] for k in keep}
+        keep = self._keep(s)
         sel = (("r1", r1_mag, r1_e, r1_s), ("r2", cos_mag, cos_e, cos_sign))
         if self.split_p1:
-            s = stage(dict(keep, **{f"{t}_{k}": v for t, *vals in sel for k, v in zip(("m", "e", "s"), vals)}))
-            keep = {k: s[k] for k in keep}
+            s = self._stage(dict(keep, **{f"{t}_{k}": v for t, *vals in sel for k, v in zip(("m", "e", "s"), vals)}))
+            keep = self._keep(s)
             sel = tuple((t, s[f"{t}_m"], s[f"{t}_e"], s[f"{t}_s"]) for t in ("r1", "r2"))
         post = {}
         for tag, mag, esc, sg in sel:
@@ -387,10 +397,11 @@ class Cordic(wiring.Component):
             m.d.comb += e.eq(esc + bl - 1)
             post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_e": e, f"{tag}_s": sg,
                          f"{tag}_z": mag == 0})
-        s = stage(dict(keep, **post))
+        return self._stage(dict(keep, **post))
 
-        # ---------------- P2: normalise, sticky, tininess, subnormal shift ----------------
-        keep = {k: s[k] for k in keep}
+    # ---- P2: normalise, sticky, tininess, subnormal shift --------------------------------------
+    def _stage_p2(self, m, s):
+        P, W, p = self.P, self.P.W, self.fmt.precision
         post = {}
         for tag in ("r1", "r2"):
             norm = Signal(W, name=f"{tag}_norm")
@@ -410,37 +421,55 @@ class Cordic(wiring.Component):
             post.update({f"{tag}_m": m2, f"{tag}_st": sticky | (lost != 0), f"{tag}_sub": sub,
                          f"{tag}_tiny": tiny, f"{tag}_e": e, f"{tag}_s": s[f"{tag}_s"],
                          f"{tag}_z": s[f"{tag}_z"]})
-        s = stage(dict(keep, **post))
+        return self._stage(dict(self._keep(s), **post))
 
-        # ---------------- P3: round, pack, flush, specials ----------------
-        res = {}
-        for tag in ("r1", "r2"):
-            m2 = s[f"{tag}_m"]
-            mant = m2[1:]
-            up = m2[0] & (s[f"{tag}_st"] | mant[0])
-            mr = Signal(p + 1, name=f"{tag}_mr")
-            m.d.comb += mr.eq(mant + up)
-            bits = Signal(w, name=f"{tag}_bits")
-            with m.If(s[f"{tag}_sub"]):
-                m.d.comb += bits.eq(mr)
-            with m.Else():
-                m.d.comb += bits.eq(((s[f"{tag}_e"] + (fmt.bias - 1)) << fb) + mr)
-            sbit = Cat(Const(0, w - 1), s[f"{tag}_s"])
-            out = Signal(w, name=f"{tag}_out")
-            fl = Signal(5, name=f"{tag}_fl")
-            flush = s[f"{tag}_z"] | (s["ftz"] & (bits[fb:w - 1] == 0))
-            with m.If(flush):
-                m.d.comb += [out.eq(sbit), fl.eq(NX | UF)]
-            with m.Else():
-                m.d.comb += [out.eq(sbit | bits[:w - 1]), fl.eq(Mux(s[f"{tag}_tiny"], NX | UF, NX))]
-            res[tag] = (out, fl)
+    # ---- P3: round to nearest even, pack, flush (fast mode), special-case override -------------
+    def _round_pack(self, m, s, tag):
+        fmt, NX, UF = self.fmt, g.NX, g.UF
+        w, fb, p = fmt.width, fmt.frac_bits, fmt.precision
+        m2 = s[f"{tag}_m"]
+        mant = m2[1:]
+        up = m2[0] & (s[f"{tag}_st"] | mant[0])
+        mr = Signal(p + 1, name=f"{tag}_mr")
+        m.d.comb += mr.eq(mant + up)
+        bits = Signal(w, name=f"{tag}_bits")
+        with m.If(s[f"{tag}_sub"]):
+            m.d.comb += bits.eq(mr)
+        with m.Else():
+            m.d.comb += bits.eq(((s[f"{tag}_e"] + (fmt.bias - 1)) << fb) + mr)
+        sbit = Cat(Const(0, w - 1), s[f"{tag}_s"])
+        out = Signal(w, name=f"{tag}_out")
+        fl = Signal(5, name=f"{tag}_fl")
+        flush = s[f"{tag}_z"] | (s["ftz"] & (bits[fb:w - 1] == 0))
+        with m.If(flush):
+            m.d.comb += [out.eq(sbit), fl.eq(NX | UF)]
+        with m.Else():
+            m.d.comb += [out.eq(sbit | bits[:w - 1]), fl.eq(Mux(s[f"{tag}_tiny"], NX | UF, NX))]
+        return out, fl
+
+    def _stage_p3(self, m, s):
+        """The results (not registered here): valid, r1, r2, flags."""
+        res = {tag: self._round_pack(m, s, tag) for tag in ("r1", "r2")}
         o1 = Mux(s["special"], s["sp_r1"], res["r1"][0])
         o2 = Mux(s["special"], s["sp_r2"], res["r2"][0])
         of = Mux(s["special"], s["sp_f1"], Mux(s["is_sc2"], res["r1"][1] | res["r2"][1], res["r1"][1]))
-        s = dict(valid=s["valid"], r1=o1, r2=o2, fl=of)
-        assert nreg[0] == self.core_regs + self.split_p1, (nreg[0], self.core_regs)
-        for _ in range(self.latency - 1 - nreg[0]):
-            s = stage(s)
+        return dict(valid=s["valid"], r1=o1, r2=o2, fl=of)
+
+    def elaborate(self, platform):
+        m = Module()
+        self._m, self._nreg = m, 0
+        s = self._stage_a(m)
+        for block in (self._stage_b, self._stage_c, self._stage_d, self._stage_e):
+            s = block(m, s)
+        s, meta = self._stage_f(m, s)
+        s = self._iterations(m, s, meta, self._stage)
+        if self.interval > 1:        # folded: N/IPC cycles through the stages' own registers
+            self._nreg += self.P.N // IPC
+        for block in (self._stage_p1, self._stage_p2, self._stage_p3):
+            s = block(m, s)
+        assert self._nreg == self.core_regs + self.split_p1, (self._nreg, self.core_regs)
+        for _ in range(self.latency - 1 - self._nreg):
+            s = self._stage(s)
         m.d.comb += [self.o_valid.eq(s["valid"]), self.o_result.eq(s["r1"]), self.o_result2.eq(s["r2"]),
                      self.o_flags.eq(s["fl"])]
         return m
