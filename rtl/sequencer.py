@@ -103,12 +103,22 @@ class Sequencer(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        depth = self.depth
+        c = _Values()               # the sequencer's signals, shared by the blocks below
+        self._pipeline_signals(m, c)
+        self._stacks(c)
+        self._i_stage(m, c)
+        self._call_stack(m, c)
+        self._d_stage(m, c)
+        self._f_stage(m, c)
+        self._state_machine(m, c)
+        return m
+
+    def _pipeline_signals(self, m, c):
+        """State, the F/D/I stage registers, the counters and halt registers, and the outputs."""
         state = Signal(2, name="state")
         running = Signal()
         m.d.comb += [running.eq(state == State.RUN), self.running.eq(running),
                      self.busy.eq(state != State.IDLE)]
-
         f_pc = Signal(17, name="f_pc")
         d_valid, d_pc, d_li = Signal(name="d_valid"), Signal(17, name="d_pc"), Signal(16, name="d_li")
         i_valid, i_pc, i_li = Signal(name="i_valid"), Signal(17, name="i_pc"), Signal(16, name="i_li")
@@ -120,7 +130,6 @@ class Sequencer(wiring.Component):
         halt_reason = Signal(4, name="halt_reason")
         halt_pc = Signal(17, name="halt_pc")
         abort_req = Signal(name="abort_req")
-
         d_insn = Signal(LAYOUT, name="d_insn")
         m.d.comb += [
             self.fetch_addr.eq(f_pc[:self.abits]),
@@ -130,28 +139,21 @@ class Sequencer(wiring.Component):
             self.cycles.eq(cycles), self.done.eq(done), self.halt_reason.eq(halt_reason),
             self.halt_pc.eq(halt_pc),
         ]
+        c.__dict__.update(state=state, running=running, f_pc=f_pc, d_valid=d_valid, d_pc=d_pc, d_li=d_li,
+                          i_valid=i_valid, i_pc=i_pc, i_li=i_li, i_word=i_word, i_lovf=i_lovf, cycles=cycles,
+                          pending=pending, done=done, halt_reason=halt_reason, halt_pc=halt_pc,
+                          abort_req=abort_req, d_insn=d_insn)
 
-        # ---- stacks (shift stacks: entry 0 is the top)
-        LD, CD = isa.LOOP_DEPTH, isa.CALL_DEPTH
-        lstack = [_LoopEntry(f"loop{k}") for k in range(LD)]
-        cstack = [Signal(17, name=f"ret{k}") for k in range(CD)]
-        cvalid = [Signal(name=f"ret{k}_valid") for k in range(CD)]
+    @staticmethod
+    def _stacks(c):
+        """Shift stacks: entry 0 is the top."""
+        c.lstack = [_LoopEntry(f"loop{k}") for k in range(isa.LOOP_DEPTH)]
+        c.cstack = [Signal(17, name=f"ret{k}") for k in range(isa.CALL_DEPTH)]
+        c.cvalid = [Signal(name=f"ret{k}_valid") for k in range(isa.CALL_DEPTH)]
 
-        # ---- I stage
-        iw = i_word
-        # limit_hit = (cycle_limit != 0) & (cycles >= cycle_limit), registered: computed from the
-        # next values of both (see the cycle counter below), so the issue signal starts at flip-flops
-        limit_hit = Signal(name="limit_hit")
-        oor = Signal()
-        m.d.comb += oor.eq(i_valid & (i_pc >= depth))
-        next_pc = Signal(17, name="next_issue_pc")     # the instruction that would issue next
-        m.d.comb += next_pc.eq(Mux(i_valid, i_pc, Mux(d_valid, d_pc, f_pc)))
-        stop_noissue = Signal()
-        m.d.comb += stop_noissue.eq(running & (abort_req | limit_hit | oor))
-        issue = Signal(name="issue")
-        m.d.comb += [issue.eq(running & i_valid & ~stop_noissue), self.issue.eq(issue)]
+    def _condition(self, m, cond_field):
         cond = Signal()
-        with m.Switch(iw.sq_cond):
+        with m.Switch(cond_field):
             with m.Case(Cond.ALWAYS):
                 m.d.comb += cond.eq(1)
             with m.Case(Cond.Z):
@@ -166,15 +168,32 @@ class Sequencer(wiring.Component):
                 m.d.comb += cond.eq(self.fcc)
             with m.Case(Cond.FF):
                 m.d.comb += cond.eq(~self.fcc)
+        return cond
+
+    def _i_stage(self, m, c):
+        """Issue, the halts without issue, BR/CALL/RET and the stack faults of the word in I."""
+        iw, CD = c.i_word, isa.CALL_DEPTH
+        # limit_hit = (cycle_limit != 0) & (cycles >= cycle_limit), registered: computed from the
+        # next values of both (see the cycle counter below), so the issue signal starts at flip-flops
+        limit_hit = Signal(name="limit_hit")
+        oor = Signal()
+        m.d.comb += oor.eq(c.i_valid & (c.i_pc >= self.depth))
+        next_pc = Signal(17, name="next_issue_pc")     # the instruction that would issue next
+        m.d.comb += next_pc.eq(Mux(c.i_valid, c.i_pc, Mux(c.d_valid, c.d_pc, c.f_pc)))
+        stop_noissue = Signal()
+        m.d.comb += stop_noissue.eq(c.running & (c.abort_req | limit_hit | oor))
+        issue = Signal(name="issue")
+        m.d.comb += [issue.eq(c.running & c.i_valid & ~stop_noissue), self.issue.eq(issue)]
+        cond = self._condition(m, iw.sq_cond)
         sq = iw.sq_op
         is_br, is_call, is_ret = Signal(), Signal(), Signal()
         m.d.comb += [is_br.eq(issue & (sq == SeqOp.BR) & cond), is_call.eq(issue & (sq == SeqOp.CALL)),
                      is_ret.eq(issue & (sq == SeqOp.RET))]
         call_ovf, ret_unf, loop_ovf, halt_i = Signal(), Signal(), Signal(), Signal()
         m.d.comb += [
-            call_ovf.eq(is_call & cvalid[CD - 1]),
-            ret_unf.eq(is_ret & ~cvalid[0]),
-            loop_ovf.eq(issue & (sq == SeqOp.LOOP) & i_lovf),
+            call_ovf.eq(is_call & c.cvalid[CD - 1]),
+            ret_unf.eq(is_ret & ~c.cvalid[0]),
+            loop_ovf.eq(issue & (sq == SeqOp.LOOP) & c.i_lovf),
             halt_i.eq(issue & (sq == SeqOp.HALT)),
         ]
         fault = Signal()
@@ -184,115 +203,140 @@ class Sequencer(wiring.Component):
         redirect = Signal(name="redirect")
         m.d.comb += redirect.eq(is_br | do_call | do_ret)
         target = Signal(17, name="target")
-        m.d.comb += target.eq(Mux(do_ret, cstack[0], iw.sq_target))
+        m.d.comb += target.eq(Mux(do_ret, c.cstack[0], iw.sq_target))
         stop = Signal()
         m.d.comb += stop.eq(stop_noissue | fault)
+        c.__dict__.update(limit_hit=limit_hit, oor=oor, next_pc=next_pc, stop_noissue=stop_noissue, issue=issue,
+                          call_ovf=call_ovf, ret_unf=ret_unf, loop_ovf=loop_ovf, do_call=do_call, do_ret=do_ret,
+                          redirect=redirect, target=target, stop=stop)
 
-        with m.If(do_call):
-            m.d.sync += [cstack[0].eq(i_pc + 1), cvalid[0].eq(1)]
+    @staticmethod
+    def _call_stack(m, c):
+        cstack, cvalid, CD = c.cstack, c.cvalid, isa.CALL_DEPTH
+        with m.If(c.do_call):
+            m.d.sync += [cstack[0].eq(c.i_pc + 1), cvalid[0].eq(1)]
             for k in range(1, CD):
                 m.d.sync += [cstack[k].eq(cstack[k - 1]), cvalid[k].eq(cvalid[k - 1])]
-        with m.Elif(do_ret):
+        with m.Elif(c.do_ret):
             for k in range(CD - 1):
                 m.d.sync += [cstack[k].eq(cstack[k + 1]), cvalid[k].eq(cvalid[k + 1])]
             m.d.sync += cvalid[CD - 1].eq(0)
 
-        # ---- D stage: loop push (with bypass into this cycle's fetch)
+    def _d_stage(self, m, c):
+        """Loop push of a LOOP word in D (with bypass into this cycle's fetch)."""
+        d_insn = c.d_insn
         d_loop = Signal()
-        m.d.comb += d_loop.eq(d_valid & (d_pc < depth) & (d_insn.sq_op == SeqOp.LOOP))
-        l_full = lstack[LD - 1].valid
+        m.d.comb += d_loop.eq(c.d_valid & (c.d_pc < self.depth) & (d_insn.sq_op == SeqOp.LOOP))
+        l_full = c.lstack[isa.LOOP_DEPTH - 1].valid
         push = Signal(name="loop_push")
         m.d.comb += push.eq(d_loop & ~l_full)
         new = _LoopEntry("loop_new")
-        m.d.comb += [new.valid.eq(1), new.start.eq(d_pc + 1), new.end.eq(d_insn.sq_target),
+        m.d.comb += [new.valid.eq(1), new.start.eq(c.d_pc + 1), new.end.eq(d_insn.sq_target),
                      new.count.eq(d_insn.sq_count), new.idx.eq(0), new.last.eq(d_insn.sq_count <= 1)]
         top = _LoopEntry("loop_top")
-        m.d.comb += top.eq(new.mux(push, lstack[0]))
+        m.d.comb += top.eq(new.mux(push, c.lstack[0]))
+        c.__dict__.update(d_loop=d_loop, l_full=l_full, push=push, new=new, top=top)
 
-        # ---- F stage
+    @staticmethod
+    def _f_stage(m, c):
+        """The loop-back decision of the fetch and the next fetch address."""
         hit = Signal(name="loop_hit")
         last = Signal(name="loop_last")
         # the two compares side by side, so the one with the registered top entry is off the path
         # from the microcode memory (the pushed entry's end comes from the word in D)
-        m.d.comb += [hit.eq(Mux(push, f_pc == new.end, lstack[0].valid & (f_pc == lstack[0].end))),
-                     last.eq(top.last)]
+        m.d.comb += [hit.eq(Mux(c.push, c.f_pc == c.new.end, c.lstack[0].valid & (c.f_pc == c.lstack[0].end))),
+                     last.eq(c.top.last)]
         f_li = Signal(16)
-        m.d.comb += f_li.eq(Mux(top.valid, top.idx, 0))
+        m.d.comb += f_li.eq(Mux(c.top.valid, c.top.idx, 0))
         next_f = Signal(17)
-        m.d.comb += next_f.eq(Mux(hit & ~last, top.start, f_pc + 1))
+        m.d.comb += next_f.eq(Mux(hit & ~last, c.top.start, c.f_pc + 1))
+        c.__dict__.update(hit=hit, last=last, f_li=f_li, next_f=next_f)
 
-        # ---- state machine
+    def _state_machine(self, m, c):
         pend_dec = Signal(7)
-        m.d.comb += pend_dec.eq(Mux(pending != 0, pending - 1, 0))
+        m.d.comb += pend_dec.eq(Mux(c.pending != 0, c.pending - 1, 0))
         lat_now = Signal(7)
-        m.d.comb += lat_now.eq(Mux(issue, self.pend_lat, 0))
-        self._cycle_counter(m, state, running, stop_noissue, pending, cycles, limit_hit)
-
-        with m.Switch(state):
+        m.d.comb += lat_now.eq(Mux(c.issue, self.pend_lat, 0))
+        c.pending_next = Mux(lat_now > pend_dec, lat_now, pend_dec)
+        self._cycle_counter(m, c.state, c.running, c.stop_noissue, c.pending, c.cycles, c.limit_hit)
+        with m.Switch(c.state):
             with m.Case(State.IDLE):
                 with m.If(self.start):
-                    m.d.sync += [state.eq(State.RUN), f_pc.eq(self.start_pc), d_valid.eq(0), i_valid.eq(0),
-                                 pending.eq(0), done.eq(0), halt_reason.eq(HaltReason.NONE),
-                                 halt_pc.eq(0), abort_req.eq(0)]
-                    for k in range(LD):
-                        m.d.sync += lstack[k].valid.eq(0)
-                    for k in range(CD):
-                        m.d.sync += cvalid[k].eq(0)
+                    self._start(m, c)
             with m.Case(State.RUN):
-                m.d.sync += abort_req.eq(self.abort)
-                with m.If(stop):
-                    m.d.sync += [state.eq(State.DRAIN), d_valid.eq(0), i_valid.eq(0), abort_req.eq(0)]
-                    with m.If(abort_req):
-                        m.d.sync += [halt_reason.eq(HaltReason.ABORT), halt_pc.eq(next_pc)]
-                    with m.Elif(limit_hit):
-                        m.d.sync += [halt_reason.eq(HaltReason.CYCLE_LIMIT), halt_pc.eq(next_pc)]
-                    with m.Elif(oor):
-                        m.d.sync += [halt_reason.eq(HaltReason.PC_RANGE), halt_pc.eq(i_pc)]
-                    with m.Else():
-                        m.d.sync += halt_pc.eq(i_pc)
-                        with m.If(call_ovf):
-                            m.d.sync += halt_reason.eq(HaltReason.CALL_OVERFLOW)
-                        with m.Elif(ret_unf):
-                            m.d.sync += halt_reason.eq(HaltReason.RET_UNDERFLOW)
-                        with m.Elif(loop_ovf):
-                            m.d.sync += halt_reason.eq(HaltReason.LOOP_OVERFLOW)
-                        with m.Else():
-                            m.d.sync += halt_reason.eq(HaltReason.HALT)
-                    with m.If(stop_noissue):
-                        with m.If(pending != 0):
-                            m.d.sync += pending.eq(pending - 1)
-                    with m.Else():
-                        m.d.sync += pending.eq(Mux(lat_now > pend_dec, lat_now, pend_dec))
+                m.d.sync += c.abort_req.eq(self.abort)
+                with m.If(c.stop):
+                    self._halt(m, c)
                 with m.Else():
-                    m.d.sync += pending.eq(Mux(lat_now > pend_dec, lat_now, pend_dec))
-                    with m.If(redirect):
-                        m.d.sync += [f_pc.eq(target), d_valid.eq(0), i_valid.eq(0)]
+                    m.d.sync += c.pending.eq(c.pending_next)
+                    with m.If(c.redirect):
+                        m.d.sync += [c.f_pc.eq(c.target), c.d_valid.eq(0), c.i_valid.eq(0)]
                     with m.Else():
-                        m.d.sync += [f_pc.eq(next_f), d_valid.eq(1), d_pc.eq(f_pc), d_li.eq(f_li),
-                                     i_valid.eq(d_valid), i_pc.eq(d_pc), i_li.eq(d_li), i_word.eq(d_insn),
-                                     i_lovf.eq(d_loop & l_full)]
-                        # loop stack update
-                        with m.If(push):
-                            with m.If(~(hit & last)):
-                                m.d.sync += lstack[0].eq(new)
-                                m.d.sync += [lstack[0].idx.eq(Mux(hit, 1, 0)),
-                                             lstack[0].last.eq(Mux(hit, new.count <= 2, new.count <= 1))]
-                                for k in range(1, LD):
-                                    m.d.sync += lstack[k].eq(lstack[k - 1])
-                        with m.Elif(hit & last):
-                            for k in range(LD - 1):
-                                m.d.sync += lstack[k].eq(lstack[k + 1])
-                            m.d.sync += lstack[LD - 1].valid.eq(0)
-                        with m.Elif(hit):
-                            # no push in this cycle: the top is lstack[0]
-                            m.d.sync += [lstack[0].idx.eq(lstack[0].idx + 1),
-                                         lstack[0].last.eq(lstack[0].idx + 2 >= lstack[0].count)]
+                        self._advance(m, c)
             with m.Case(State.DRAIN):
-                with m.If(pending != 0):
-                    m.d.sync += pending.eq(pending - 1)
+                with m.If(c.pending != 0):
+                    m.d.sync += c.pending.eq(c.pending - 1)
                 with m.Else():
-                    m.d.sync += [state.eq(State.IDLE), done.eq(1)]
-        return m
+                    m.d.sync += [c.state.eq(State.IDLE), c.done.eq(1)]
+
+    def _start(self, m, c):
+        """START: run from START_PC with empty pipeline and stacks."""
+        m.d.sync += [c.state.eq(State.RUN), c.f_pc.eq(self.start_pc), c.d_valid.eq(0), c.i_valid.eq(0),
+                     c.pending.eq(0), c.done.eq(0), c.halt_reason.eq(HaltReason.NONE),
+                     c.halt_pc.eq(0), c.abort_req.eq(0)]
+        for k in range(isa.LOOP_DEPTH):
+            m.d.sync += c.lstack[k].valid.eq(0)
+        for k in range(isa.CALL_DEPTH):
+            m.d.sync += c.cvalid[k].eq(0)
+
+    @staticmethod
+    def _halt(m, c):
+        """Stop issuing: the halt reason and PC, then drain."""
+        m.d.sync += [c.state.eq(State.DRAIN), c.d_valid.eq(0), c.i_valid.eq(0), c.abort_req.eq(0)]
+        with m.If(c.abort_req):
+            m.d.sync += [c.halt_reason.eq(HaltReason.ABORT), c.halt_pc.eq(c.next_pc)]
+        with m.Elif(c.limit_hit):
+            m.d.sync += [c.halt_reason.eq(HaltReason.CYCLE_LIMIT), c.halt_pc.eq(c.next_pc)]
+        with m.Elif(c.oor):
+            m.d.sync += [c.halt_reason.eq(HaltReason.PC_RANGE), c.halt_pc.eq(c.i_pc)]
+        with m.Else():
+            m.d.sync += c.halt_pc.eq(c.i_pc)
+            with m.If(c.call_ovf):
+                m.d.sync += c.halt_reason.eq(HaltReason.CALL_OVERFLOW)
+            with m.Elif(c.ret_unf):
+                m.d.sync += c.halt_reason.eq(HaltReason.RET_UNDERFLOW)
+            with m.Elif(c.loop_ovf):
+                m.d.sync += c.halt_reason.eq(HaltReason.LOOP_OVERFLOW)
+            with m.Else():
+                m.d.sync += c.halt_reason.eq(HaltReason.HALT)
+        with m.If(c.stop_noissue):
+            with m.If(c.pending != 0):
+                m.d.sync += c.pending.eq(c.pending - 1)
+        with m.Else():
+            m.d.sync += c.pending.eq(c.pending_next)
+
+    @staticmethod
+    def _advance(m, c):
+        """No redirect: the pipeline moves one stage and the loop stack follows the fetch."""
+        m.d.sync += [c.f_pc.eq(c.next_f), c.d_valid.eq(1), c.d_pc.eq(c.f_pc), c.d_li.eq(c.f_li),
+                     c.i_valid.eq(c.d_valid), c.i_pc.eq(c.d_pc), c.i_li.eq(c.d_li), c.i_word.eq(c.d_insn),
+                     c.i_lovf.eq(c.d_loop & c.l_full)]
+        lstack, LD, hit, last, new = c.lstack, isa.LOOP_DEPTH, c.hit, c.last, c.new
+        with m.If(c.push):
+            with m.If(~(hit & last)):
+                m.d.sync += lstack[0].eq(new)
+                m.d.sync += [lstack[0].idx.eq(Mux(hit, 1, 0)),
+                             lstack[0].last.eq(Mux(hit, new.count <= 2, new.count <= 1))]
+                for k in range(1, LD):
+                    m.d.sync += lstack[k].eq(lstack[k - 1])
+        with m.Elif(hit & last):
+            for k in range(LD - 1):
+                m.d.sync += lstack[k].eq(lstack[k + 1])
+            m.d.sync += lstack[LD - 1].valid.eq(0)
+        with m.Elif(hit):
+            # no push in this cycle: the top is lstack[0]
+            m.d.sync += [lstack[0].idx.eq(lstack[0].idx + 1),
+                         lstack[0].last.eq(lstack[0].idx + 2 >= lstack[0].count)]
 
     def _cycle_counter(self, m, state, running, stop_noissue, pending, cycles, limit_hit):
         """``cycles``: cleared by START, +1 in every RUN cycle (except the halt without issue when
