@@ -30,7 +30,7 @@ def register(subparsers):
                    help="build the unit at latency N instead of rtl/isa.py's (explores pipeline depths)")
     p.add_argument("--interval", type=_int, default=None, metavar="R",
                    help="build the unit at issue interval R instead of rtl/isa.py's (the CORDIC folds its "
-                        "iteration stages by R)")
+                        "iteration stages by R); with --unit core, the core's CORDIC")
     p.add_argument("--hierarchy", action="store_true",
                    help="keep the module hierarchy (synth_ecp5 -noflatten) and print the cells per submodule")
     p.add_argument("--no-pnr", dest="pnr", action="store_false",
@@ -73,10 +73,10 @@ def check_args(args):
         raise UsageError(f"unknown package {args.package!r} (choose from {', '.join(synth.PACKAGES)})")
     if args.speed not in synth.SPEEDS:
         raise UsageError(f"--speed must be one of {', '.join(map(str, synth.SPEEDS))}, not {args.speed}")
-    for opt in ("latency", "interval"):
-        value = getattr(args, opt)
-        if value is not None and (args.unit not in isa.UNITS or value < 1):
-            raise UsageError(f"--{opt} needs a unit (not the core) and a value of at least 1")
+    if args.latency is not None and (args.unit not in isa.UNITS or args.latency < 1):
+        raise UsageError("--latency needs a unit (not the core) and a value of at least 1")
+    if args.interval is not None and (args.unit not in (*isa.UNITS, "core") or args.interval < 1):
+        raise UsageError("--interval needs a unit or the core (its CORDIC) and a value of at least 1")
     if not 1 <= args.freq <= 500:
         raise UsageError(f"--freq must be from 1 to 500 MHz, not {args.freq:g}")
     missing = synth.missing_tools()

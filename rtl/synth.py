@@ -381,8 +381,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
         build_dir=None, seed=1, nice=True, synth_options="", latency=None, interval=None,
         hierarchy=False, pnr=True, pnr_options=""):
     """Synthesise, place and route ``target`` (at ``latency`` and issue ``interval``, default
-    rtl/isa.py's); return a :class:`Result`.  ``hierarchy`` keeps the module hierarchy
-    (``synth_ecp5 -noflatten``) and reports the cells per submodule; ``pnr=False`` stops after
+    rtl/isa.py's; for the core, ``interval`` is its CORDIC's); return a :class:`Result`.
+    ``hierarchy`` keeps the module hierarchy (``synth_ecp5 -noflatten``) and reports the cells per submodule; ``pnr=False`` stops after
     yosys (no Fmax); ``pnr_options`` are extra nextpnr options (e.g. ``--router router2``)."""
     from amaranth.back import verilog
     if fmt not in isa.FORMATS:
@@ -401,7 +401,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     build.mkdir(parents=True, exist_ok=True)
 
     dut = target.replace("-", "_")
-    with with_latency(target, fmt, latency, interval):
+    folded = interval if target == "core" else None          # the core's CORDIC at interval R
+    with with_latency(target, fmt, latency, None if folded else interval), with_latency("cordic", fmt, None, folded):
         top = wrap(build_target(target, fmt, latency), dut)
         chain = top.chain_width
         vtext = verilog.convert(top, name="top", emit_src=False)

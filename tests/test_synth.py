@@ -183,12 +183,30 @@ def test_parse_modules_sums_each_submodule_tree():
     assert rows["seq"]["CCU2C"] == 7 and rows["core (own logic)"]["FF"] == 2
 
 
-@pytest.mark.parametrize("argv", [["--unit", "core", "--interval", "2"], ["--unit", "core-nounits", "--latency", "3"],
-                                  ["--unit", "cordic", "--interval", "0"]])
-def test_cli_interval_and_latency_need_a_unit(argv, capsys):
+@pytest.mark.parametrize("argv, said", [
+    (["--unit", "core", "--latency", "3"], "--latency needs a unit (not the core)"),
+    (["--unit", "core-nounits", "--latency", "3"], "--latency needs a unit (not the core)"),
+    (["--unit", "core-nounits", "--interval", "2"], "--interval needs a unit or the core (its CORDIC)"),
+    (["--unit", "cordic", "--interval", "0"], "--interval needs a unit or the core (its CORDIC)")])
+def test_cli_interval_and_latency_need_a_unit(argv, said, capsys):
     assert main(["synth", *argv]) == 2
     err = capsys.readouterr().err
-    assert "needs a unit (not the core)" in err and err.count("\n") == 1
+    assert said in err and err.count("\n") == 1
+
+
+def test_core_interval_folds_its_cordic(monkeypatch):
+    """``--unit core --interval R`` builds the core with the CORDIC at issue interval R (and
+    rtl/isa.py as it was afterwards)."""
+    seen = []
+    real = synth.build_target
+    monkeypatch.setattr(synth, "build_target", lambda t, f, lat=None: seen.append(isa.issue_interval("cordic", f))
+                        or real("fsgn", f))
+    monkeypatch.setattr(synth, "_tool", lambda name: name)           # the tools need not be installed
+    monkeypatch.setattr(synth, "_run", lambda *a, **k: (_ for _ in ()).throw(synth.FlowError("stop here")))
+    before = isa.issue_interval("cordic", "binary32")
+    with pytest.raises(synth.FlowError, match="stop here"):
+        synth.run("core", "binary32", interval=11, build_dir="sim_out/synth/test-core-interval", pnr=False)
+    assert seen == [11] and isa.issue_interval("cordic", "binary32") == before
 
 
 def test_command_line_reproduces_the_options():
