@@ -382,8 +382,9 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
         hierarchy=False, pnr=True, pnr_options=""):
     """Synthesise, place and route ``target`` (at ``latency`` and issue ``interval``, default
     rtl/isa.py's; for the core, ``interval`` is its CORDIC's); return a :class:`Result`.
-    ``hierarchy`` keeps the module hierarchy (``synth_ecp5 -noflatten``) and reports the cells per submodule; ``pnr=False`` stops after
-    yosys (no Fmax); ``pnr_options`` are extra nextpnr options (e.g. ``--router router2``)."""
+    ``hierarchy`` keeps the module hierarchy (``synth_ecp5 -noflatten``) and reports the cells per
+    submodule; ``pnr=False`` stops after yosys (no Fmax); ``pnr_options`` are extra nextpnr
+    options (e.g. ``--router router2``)."""
     from amaranth.back import verilog
     if fmt not in isa.FORMATS:
         raise FlowError(f"unknown format {fmt!r} (choose from {', '.join(isa.FORMATS)})")
