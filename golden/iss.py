@@ -13,14 +13,19 @@ from dataclasses import dataclass, field
 from rtl import isa
 from rtl.isa import AddrMode, AluOp, AOp, Cond, HaltReason, MemOp, MOp, RoundingMode, SeqOp, WritePort, XOp
 
-from .iss_trace import Bail, compile_trace
+from .iss_trace import Bail, compile_trace, port_a_losers
 
 __all__ = ["RunResult", "ISS", "IssueFault", "run"]
 
-# Writes landing in one cycle are applied lowest priority first, so the highest priority wins.
-_PORT_ORDER = {p: i for i, p in enumerate((WritePort.C2, WritePort.C, WritePort.D, WritePort.M,
-                                           WritePort.A, WritePort.L))}
+# Writes landing in one cycle are applied lowest priority first (isa.WRITE_PRIORITY), so the highest
+# priority wins; port A's units have one order each (isa.PORT_A_UNITS), and port A writes only the
+# last of its register writes in a cycle (port_a_losers).
+_A_BASE = isa.WRITE_PRIORITY.index(WritePort.A)
+_PORT_ORDER = {p: i + (len(isa.PORT_A_UNITS) - 1 if i > _A_BASE else 0) for i, p in enumerate(isa.WRITE_PRIORITY)}
+_A_ORDER = {u: _A_BASE + k for k, u in enumerate(isa.PORT_A_UNITS)}
+_A_ORDERS = frozenset(_A_ORDER.values())
 _FCC = -1      # pseudo-register number of the FP condition
+_LOST = -2     # pseudo-register of a port-A write that port A dropped (its flags still count)
 _ORDER_C2 = _PORT_ORDER[WritePort.C2]
 _ORDER_L = _PORT_ORDER[WritePort.L]
 _BP = isa.BRANCH_PENALTY
@@ -163,7 +168,7 @@ class ISS:
             a_op = f["a_op"]
             if a_op in aops.keys():
                 unit, fn = aops[AOp(a_op)]
-                slots.append((self._kind(unit), fn, lat[unit], _PORT_ORDER[WritePort.A], f["a_d"], None,
+                slots.append((self._kind(unit), fn, lat[unit], _A_ORDER[unit], f["a_d"], None,
                               f["a_s1"], f["a_s2"], f["a_rm"], AOp(a_op) in _COMPARES, *_op_info("add", AOp(a_op))))
             if f["m_op"] == MOp.MUL:
                 slots.append((self._kind("fmul"), mul[1], lat["fmul"], _PORT_ORDER[WritePort.M], f["m_d"], None,
@@ -185,7 +190,7 @@ class ISS:
             prog.append((tuple(slots), mem, alu, seq))
         self.prog = prog
         self.lat_load = lat["load"]
-        self.order_c2, self.order_l = _ORDER_C2, _ORDER_L
+        self.order_c2, self.order_l, self.a_orders = _ORDER_C2, _ORDER_L, _A_ORDERS
 
     def _kind(self, unit):
         return unit if unit in self.rules else None
@@ -276,12 +281,12 @@ class ISS:
                 ws = pending.pop(applied, None)
                 if ws:
                     if len(ws) > 1:
-                        ws.sort(key=_first)
+                        ws = _landing(ws)
                     for _, reg, value, fl in ws:
-                        if reg == _FCC:
-                            fcc = value
-                        else:
+                        if reg >= 0:
                             regs[reg] = value
+                        elif reg == _FCC:
+                            fcc = value
                         flags |= fl
             if cycle_limit and t >= cycle_limit:      # the counter reached the limit (maybe in a bubble)
                 halt = (HaltReason.CYCLE_LIMIT, pc, cycle_limit)
@@ -421,15 +426,23 @@ class ISS:
         cycles = max(end, last_land)
         # drain: apply every write still in flight
         for land in sorted(pending):
-            ws = sorted(pending[land], key=_first)
-            for _, reg, value, fl in ws:
-                if reg == _FCC:
-                    fcc = value
-                else:
+            for _, reg, value, fl in _landing(pending[land]):
+                if reg >= 0:
                     regs[reg] = value
+                elif reg == _FCC:
+                    fcc = value
                 flags |= fl
         return RunResult(cycles=cycles, halt_reason=reason, halt_pc=halt_pc, flags=flags, fregs=regs,
                          aregs=ar, strides=st, zflag=zf, nflag=nf, fcc=fcc, dmem=mem, issued=issued)
+
+
+def _landing(ws):
+    """The writes landing in one cycle in the order they apply (lowest priority first), with the
+    port-A register writes that port A drops turned into flag-only entries."""
+    ws = sorted(ws, key=_first)
+    for i in port_a_losers(ws, _A_ORDERS):
+        ws[i] = (ws[i][0], _LOST, None, ws[i][3])
+    return ws
 
 
 def run(image, **kwargs) -> RunResult:

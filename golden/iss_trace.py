@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from rtl import isa
 from rtl.isa import AddrMode, Flag, MemOp, RoundingMode, SeqOp
 
-__all__ = ["Bail", "Trace", "compile_trace", "op_function"]
+__all__ = ["Bail", "Trace", "compile_trace", "op_function", "port_a_losers"]
 
 NX = int(Flag.NX)
 _FCC = -1
@@ -75,6 +75,14 @@ _FAST64 = {
     "div": ("{v} = {x} / {y} if {y} else NAN", _NORMAL, "not nx and X({fn}, {x}, {y})"),
     "sqrt": ("{v} = sqrt({x}) if {x} > 0.0 else NAN", "{T} < {v} <= {M}", "not nx and X({fn}, {x}, 0.0)"),
 }
+
+
+def port_a_losers(ws, a_orders):
+    """Indices of the register writes that port A drops among ``ws``, one landing cycle's entries
+    ``(order, reg, ...)`` sorted lowest priority first (``a_orders``: the orders of port A's
+    units): port A takes one write per cycle, the last (rule 4 of docs/architecture.md)."""
+    idx = [i for i, w in enumerate(ws) if w[0] in a_orders and w[1] != _FCC]
+    return idx[:-1]
 
 
 class Bail(Exception):
@@ -186,8 +194,11 @@ class _Builder:
 
     def apply(self, upto):
         for land in sorted(k for k in self.pending if k <= upto):
-            for _, reg, val, _ in sorted(self.pending.pop(land), key=lambda e: e[0]):
-                self.regs[reg] = val
+            ws = sorted(self.pending.pop(land), key=lambda e: e[0])
+            lost = port_a_losers(ws, self.iss.a_orders)
+            for i, (_, reg, val, _) in enumerate(ws):
+                if i not in lost:
+                    self.regs[reg] = val
 
     def fp_slot(self, t, slot):
         kind, fn, lat, port, d, d2, s1, s2, rmf, is_cmp, name, unary = slot

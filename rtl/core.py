@@ -41,9 +41,9 @@ UNIT_CLASSES = {
     "fdiv": ("rtl.fpu.divsqrt", "FPDivSqrt"),
     "cordic": ("rtl.cordic", "Cordic"),
 }
-# Port-A units, lowest write priority first: when two of them land in one cycle the later-issued
-# operation (the shorter latency) wins, as in golden/iss.py.
-A_UNITS = ("fadd", "fcvt", "fcmp", "fsgn")
+# Port-A units, lowest write priority first (``isa.PORT_A_UNITS``): port A takes one write per
+# cycle, the highest-priority unit's (the later-issued operation, the shorter latency); as golden/iss.py.
+A_UNITS = isa.PORT_A_UNITS
 
 
 def check_format(fmt):
@@ -88,9 +88,9 @@ def _delay(m, value, n, name):
     return value
 
 
-# Register-file ports: write ports lowest priority first (C2, C, D, M, A (fadd, fcvt, fcmp, fsgn), L),
+# Register-file ports: write ports lowest priority first (``isa.WRITE_PRIORITY``: C2, C, D, M, A, L),
 # read ports (the f-register fields read in D)
-WRITE_PORTS = ("c2", "c", "d", "m", *A_UNITS, "l")
+WRITE_PORTS = tuple(p.name.lower() for p in isa.WRITE_PRIORITY)
 READ_PORTS = ("a_s1", "a_s2", "m_s1", "m_s2", "x_s1", "x_s2", "mem_r")
 
 # ---- waveform probes: the one table of what a waveform viewer shows (microasm.waves builds the
@@ -119,9 +119,8 @@ def waveform_probes(units=None):
         rows += [(("units", u), f"{u}_{p}", "float" if p.startswith("o_result") else None)
                  for p in ("o_result",) + _UNIT_PROBES.get(u, ())]
     for p in WRITE_PORTS:
-        if p not in A_UNITS or p in units:
-            rows += [(("register writes", p), f"rf_we_{p}", None), (("register writes", p), f"rf_waddr_{p}", "dec"),
-                     (("register writes", p), f"rf_wdata_{p}", "float")]
+        group = ("register writes", f"port {p.upper()}")
+        rows += [(group, f"rf_we_{p}", None), (group, f"rf_waddr_{p}", "dec"), (group, f"rf_wdata_{p}", "float")]
     rows += [(("memory port",), n, k) for n, k in (("dmem_load", None), ("dmem_store", None), ("dmem_addr", "dec"),
                                                     ("dmem_wdata", "float"), ("dmem_rdata", "float"))]
     rows += [(("host bus",), n, None) for n in HOST_BUS]
@@ -267,7 +266,7 @@ class RAP(wiring.Component):
     def _add_slot(self):
         """The add-class units behind port A; compares write fcc instead of a register."""
         m, iw, W = self._m, self.seq.i_insn, self.fmt.width
-        out = []
+        out, writes = [], []
         for uname in A_UNITS:
             ops = [o for o in isa.OPS if o.slot == "add" and o.unit == uname and (W == 64 or not o.binary64_only)]
             sel = self._issue(uname, Cat(*(iw.a_op == o.op for o in ops)).any())
@@ -281,12 +280,22 @@ class RAP(wiring.Component):
             if cmp_ops:
                 m.d.comb += tag.cmp.eq(Cat(*(iw.a_op == o for o in cmp_ops)).any())
             t = _delay(m, tag, L - 1, f"{uname}_tag")
-            self._write_back(uname, t.valid & ~t.cmp, t.dest, unit.o_result)
+            writes.append((t.valid & ~t.cmp, t.dest, unit.o_result))
             if cmp_ops:
                 with m.If(t.valid & t.cmp):
                     m.d.sync += self.fcc.eq(unit.o_fcc)
             out.append(_Unit(uname, unit, sel, t.valid, L - 1))
+        self._port_a(writes)
         return out
+
+    def _port_a(self, writes):
+        """Port A: one register write per cycle.  ``writes`` (valid, dest, data) lowest priority
+        first; of those landing together the last valid one is written, the others are lost
+        (their IEEE flags still count: ``_flags``)."""
+        valid, dest, data = Const(0, 1), Const(0, 6), Const(0, self.fmt.width)
+        for v, d, x in writes:
+            valid, dest, data = valid | v, Mux(v, d, dest), Mux(v, x, data)
+        self._write_back("a", valid, dest, data)
 
     def _mul_slot(self):
         m, iw = self._m, self.seq.i_insn

@@ -21,7 +21,7 @@ __all__ = [
     "Format", "FORMATS", "RoundingMode", "RM", "Flag", "HaltReason",
     "AOp", "MOp", "XOp", "MemOp", "AddrMode", "AluOp", "SeqOp", "Cond",
     "Field", "FIELDS", "WORD_BITS", "HEX_DIGITS", "OpInfo", "OPS", "MNEMONICS",
-    "WritePort", "Unit", "UNITS", "latency", "issue_interval", "issue_rules", "CORDIC_INTERVAL",
+    "WritePort", "WRITE_PRIORITY", "PORT_A_UNITS", "Unit", "UNITS", "latency", "issue_interval", "issue_rules", "CORDIC_INTERVAL",
     "NUM_FREGS", "NUM_AREGS", "CALL_DEPTH", "LOOP_DEPTH", "BRANCH_PENALTY", "PIPELINE_FILL",
     "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "CSRField", "CSRInfo", "CSR_MAP", "csr_field",
     "csr_markdown", "HOST_REGION", "MAGIC",
@@ -340,6 +340,14 @@ class WritePort(enum.Enum):
     C = "CORDIC first result"
     C2 = "CORDIC second result (SINCOS cosine)"
     L = "memory load"
+
+
+# Write priority (rule 4 of docs/architecture.md), lowest first: of the writes landing in one cycle
+# on one register the later-listed port's wins.  Port A takes one write per cycle: of the results its
+# units deliver in one cycle, the later-listed unit's is written (PORT_A_UNITS, lowest first: the
+# shorter latency wins, i.e. the later-issued operation) and the others are lost.
+WRITE_PRIORITY = (WritePort.C2, WritePort.C, WritePort.D, WritePort.M, WritePort.A, WritePort.L)
+PORT_A_UNITS = ("fadd", "fcvt", "fcmp", "fsgn")
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,24 @@ def st(r, off, ar=0, mode=AddrMode.DIRECT, **kw):
 
 
 LOADS = [W(**ld(1, 0)), W(**ld(2, 1)), W(**ld(3, 2)), W(**ld(4, 3)), NOP]
+LAT = {u: isa.latency(u) for u in isa.UNITS}
+
+
+def land_together(ops):
+    """Add-slot words (a_op, unit, fields), longest latency first, issued so that their results
+    land in one cycle (NOPs between them)."""
+    words, t, top = [], 0, LAT[ops[0][1]]
+    for op, unit, f in ops:
+        words += [NOP] * (top - LAT[unit] - t) + [W(a_op=op, **f)]
+        t = top - LAT[unit] + 1
+    return words
+
+
+# port A over-subscribed: fadd, fcvt, a compare and fsgn land together (fsgn's write survives, the
+# compare writes fcc), then fadd and min (min's survives)
+PORT_A_PILEUP = land_together([(AOp.ADD, "fadd", dict(a_d=10, a_s1=1, a_s2=2)), (AOp.FTOI, "fcvt", dict(a_d=11, a_s1=4)),
+                               (AOp.CLT, "fcmp", dict(a_s1=1, a_s2=2)), (AOp.MOV, "fsgn", dict(a_d=12, a_s1=3))]) \
+    + land_together([(AOp.ADD, "fadd", dict(a_d=13, a_s1=1, a_s2=3)), (AOp.MIN, "fcmp", dict(a_d=14, a_s1=3, a_s2=4))])
 
 PROGRAMS = {
     # hardware loops: one-instruction bodies, li, nesting, count 0 (runs once, like the ISS)
@@ -106,7 +124,7 @@ PROGRAMS = {
     "port_a_oversubscribed": LOADS + [W(a_op=AOp.ADD, a_d=5, a_s1=1, a_s2=2), W(a_op=AOp.FTOI, a_d=6, a_s1=4),
                                       W(a_op=AOp.MAX, a_d=7, a_s1=3, a_s2=4), W(a_op=AOp.ABS, a_d=8, a_s1=4),
                                       W(a_op=AOp.ADD, a_d=9, a_s1=1, a_s2=1), W(a_op=AOp.ITOF, a_d=9, a_s1=6),
-                                      NOP, W(a_op=AOp.CPSGN, a_d=9, a_s1=1, a_s2=4), NOP, NOP, HALT],
+                                      NOP, W(a_op=AOp.CPSGN, a_d=9, a_s1=1, a_s2=4)] + PORT_A_PILEUP + [HALT],
     "sincos_same_dest": LOADS + [W(x_op=XOp.SINCOS, x_d=5, x_d2=5, x_s1=4), W(x_op=XOp.SINCOS, x_d=6, x_d2=7, x_s1=3),
                                  W(x_op=XOp.ATAN2, x_d=8, x_s1=1, x_s2=4), HALT],
     "div_abandoned": LOADS + [W(x_op=XOp.DIV, x_d=5, x_s1=1, x_s2=3), NOP, NOP,
@@ -168,6 +186,15 @@ def test_program(results, k):
     refs, outs = results
     r, o = refs[k], outs[k]
     assert o.state() == r.state()
+
+
+def test_port_a_oversubscribed_loses_results(results):
+    """The program does over-subscribe port A: the lower-priority results are lost (registers
+    still 0), the surviving ones and the compare's fcc are written."""
+    refs, _ = results
+    r = refs[[n for n, _ in RUNS].index("port_a_oversubscribed")]
+    assert [r.fregs[k] for k in (7, 10, 11, 13)] == [0] * 4
+    assert (r.fregs[8], r.fregs[12], r.fregs[14], r.fcc) == (f32(4.5), DATA[2], DATA[3], True)
 
 
 def test_halt_reasons_covered(results):

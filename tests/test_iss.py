@@ -126,6 +126,30 @@ def test_write_priority_when_two_results_land_together():
     assert r.fregs[5] == f32(3.0)
 
 
+def _land_together(ops):
+    """``ops`` ((text, unit), longest latency first) issued so that their results land in one cycle."""
+    lines, t = [], 0
+    top = L[ops[0][1]]
+    for text, unit in ops:
+        lines += ["nop"] * (top - L[unit] - t) + [text]
+        t = top - L[unit] + 1
+    return "\n".join(lines) + "\n"
+
+
+def test_port_a_takes_one_write_per_cycle():
+    # unchecked: add, ftoi, a compare and abs land in one cycle: port A writes abs (fsgn, the
+    # highest priority of isa.PORT_A_UNITS), add's and ftoi's results are lost but ftoi's NX counts;
+    # the compare writes fcc, not a register, and does not take port A
+    data = DATA.replace(".text\n", "tenth: .float 0.1\n.text\n")
+    src = data + "ld f1, [one]\nld f2, [two]\nld f3, [tenth]\nnop\n" + _land_together(
+        [("add f4, f1, f2", "fadd"), ("ftoi f5, f3", "fcvt"), ("clt f1, f2", "fcmp"), ("abs f6, f2", "fsgn")])
+    src += _land_together([("add f7, f1, f2", "fadd"), ("max f8, f1, f2", "fcmp")]) + "halt\n"
+    r = run(asm(src, check=False))
+    assert (r.fregs[4], r.fregs[5], r.fregs[6], r.fcc) == (0, 0, f32(2.0), True)
+    assert (r.fregs[7], r.fregs[8]) == (0, f32(2.0))
+    assert r.flags == isa.Flag.NX
+
+
 def test_flags_accumulate_and_rounding_modes():
     src = DATA + "ld f1, [one]\nld f2, [three]\nnop\ndiv f3, f1, f2\ndiv.rtz f4, f1, f2\n"
     img = asm(src + "halt\n", check=False)
