@@ -1,8 +1,9 @@
 """The f-register file: ``isa.NUM_FREGS`` registers of the format width.
 
 * ``n_write`` write ports, listed lowest priority first: when several ports write one register
-  in one cycle, the highest-numbered port wins (the core orders them C2, C, D, M, A..., L so that
-  the priority of ``docs/architecture.md`` holds: L > A > M > D > C > C2).
+  in one cycle, the highest-numbered port wins (the core gives it its six ports C2, C, D, M, A, L
+  in the order of ``isa.WRITE_PRIORITY``, so that the priority of ``docs/architecture.md`` holds:
+  L > A > M > D > C > C2; port A's four units share one port through the core's selector).
 * ``n_read`` decode-stage read ports with write-through: ``rd_data[k]`` is the value register
   ``rd_addr[k]`` will hold at the start of the next cycle (this cycle's writes included), so an
   operand read in D and registered into I is exactly "the register as it is at the start of the
@@ -18,9 +19,13 @@ one synchronous write port and one asynchronous read port):
 * bank ``(p, k)`` for write port ``p`` and read port ``k``: a ``nregs`` x ``width`` memory that
   port ``p`` writes and read port ``k`` reads asynchronously (each write port's memory has
   ``n_read`` read ports; the synthesiser replicates it per read port);
-* the LVT: per register the number of the port that wrote it last (flip-flops, ``nregs`` x
-  ceil(log2(n_write + 1)) bits), reset to ``n_write``, the code of "never written", which reads
-  as 0 (a register reads 0 until its first write after reset, as before);
+* the LVT: per register the number of the port that wrote it last, a ``nregs`` x
+  ceil(log2(n_write + 1)) bit memory with one write port per register-file write port and an
+  asynchronous read port per read port (the synthesiser maps a memory with several write ports
+  to flip-flops; Verilator simulates it as an array, one store per write instead of a compare per
+  register and port), and beside it a valid bit per register (flip-flops reset to 0, since a
+  memory has no reset): an invalid entry reads as ``n_write``, the code of "never written", which
+  reads as 0 (a register reads 0 until its first write after reset);
 * a read selects bank ``(lvt[addr], k)``; then the write-through bypass takes this cycle's write
   to the same register, if any.
 
@@ -72,26 +77,38 @@ class RegFile(wiring.Component):
             en.append(e)
         return en
 
-    def _lvt(self, m, en):
-        """The live-value table: ``lvt[r]`` = the write port that wrote register r last.  At most
-        one port's write survives per register, so the new entry is an OR of one-hot terms."""
+    def _lvt(self, m, en, addrs):
+        """The live-value table: per read address the code of the write port that wrote the
+        register last, ``n_write`` for "never written".  A memory (one write port per register-file
+        write port; at most one port's write survives per register) read asynchronously, and a
+        valid bit per register (flip-flops, reset: a memory has no reset) for "never written"."""
         code_bits = self.n_write.bit_length()          # codes 0..n_write (n_write: never written)
-        lvt = [Signal(code_bits, name=f"lvt{r}", init=self.n_write) for r in range(self.nregs)]
-        for r in range(self.nregs):
-            hits = [en[p] & (self.wr_addr[p] == r) for p in range(self.n_write)]
-            with m.If(_any(hits)):
-                m.d.sync += lvt[r].eq(_one_hot_or([(h, p) for p, h in enumerate(hits)]))
-        return lvt
+        mem = Memory(shape=unsigned(code_bits), depth=self.nregs, init=[])
+        m.submodules.lvt = mem
+        valid = Signal(self.nregs, name="lvt_valid")
+        new = valid
+        for p in range(self.n_write):
+            wp = mem.write_port()
+            m.d.comb += [wp.en.eq(en[p]), wp.addr.eq(self.wr_addr[p]), wp.data.eq(p)]
+            new = new | (en[p] << self.wr_addr[p])
+        m.d.sync += valid.eq(new)
+        codes = []
+        for k, addr in enumerate(addrs):
+            rp = mem.read_port(domain="comb")
+            live = Signal(code_bits, name=f"rd{k}_live")
+            m.d.comb += [rp.addr.eq(addr), live.eq(Mux(valid.bit_select(addr, 1), rp.data, self.n_write))]
+            codes.append(live)
+        return codes
 
     def elaborate(self, platform):
         m = Module()
         en = self._resolve_priority(m)
-        lvt = self._lvt(m, en)
         addrs = list(self.rd_addr)
         last = self.n_read - 1
         shared = Signal.like(self.rd_addr[last], name="rd_addr_shared")
         m.d.comb += shared.eq(Mux(self.dbg_en, self.dbg_addr, self.rd_addr[last]))
         addrs[last] = shared
+        codes = self._lvt(m, en, addrs)
         # bank outputs: bank_out[p][k]
         bank_out = [[None] * self.n_read for _ in range(self.n_write)]
         for p in range(self.n_write):
@@ -104,8 +121,7 @@ class RegFile(wiring.Component):
                 m.d.comb += rp.addr.eq(addrs[k])
                 bank_out[p][k] = rp.data
         for k in range(self.n_read):
-            live = Signal(self.n_write.bit_length(), name=f"rd{k}_live")
-            m.d.comb += live.eq(_select(lvt, addrs[k]))
+            live = codes[k]
             stored = Signal(self.width, name=f"rd{k}_reg")
             # a multiplexer tree on the LVT code; codes from n_write up ("never written") read 0
             inputs = [bank_out[p][k] for p in range(self.n_write)]

@@ -61,9 +61,10 @@ def land_together(ops):
 
 # port A over-subscribed: fadd, fcvt, a compare and fsgn land together (fsgn's write survives, the
 # compare writes fcc), then fadd and min (min's survives)
-PORT_A_PILEUP = land_together([(AOp.ADD, "fadd", dict(a_d=10, a_s1=1, a_s2=2)), (AOp.FTOI, "fcvt", dict(a_d=11, a_s1=4)),
-                               (AOp.CLT, "fcmp", dict(a_s1=1, a_s2=2)), (AOp.MOV, "fsgn", dict(a_d=12, a_s1=3))]) \
-    + land_together([(AOp.ADD, "fadd", dict(a_d=13, a_s1=1, a_s2=3)), (AOp.MIN, "fcmp", dict(a_d=14, a_s1=3, a_s2=4))])
+PORT_A_PILEUP = (
+    land_together([(AOp.ADD, "fadd", dict(a_d=10, a_s1=1, a_s2=2)), (AOp.FTOI, "fcvt", dict(a_d=11, a_s1=4)),
+                   (AOp.CLT, "fcmp", dict(a_s1=1, a_s2=2)), (AOp.MOV, "fsgn", dict(a_d=12, a_s1=3))])
+    + land_together([(AOp.ADD, "fadd", dict(a_d=13, a_s1=1, a_s2=3)), (AOp.MIN, "fcmp", dict(a_d=14, a_s1=3, a_s2=4))]))
 
 PROGRAMS = {
     # hardware loops: one-instruction bodies, li, nesting, count 0 (runs once, like the ISS)
