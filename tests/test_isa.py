@@ -77,6 +77,16 @@ def test_latency_bounds_of_the_issues():
         assert isa.UNITS[unit].pipelined and isa.issue_interval(unit) == 1
 
 
+def test_write_priority_tables():
+    # every write port once; port A's units are exactly the units on port A, listed lowest priority
+    # first with strictly falling latency, so "the later-issued operation wins" (rule 4) holds
+    assert sorted(p.name for p in isa.WRITE_PRIORITY) == sorted(p.name for p in isa.WritePort)
+    assert set(isa.PORT_A_UNITS) == {u for u, info in isa.UNITS.items() if info.port == isa.WritePort.A}
+    for fmt in isa.FORMATS:
+        lats = [isa.latency(u, fmt) for u in isa.PORT_A_UNITS]
+        assert all(a > b for a, b in zip(lats, lats[1:])), (fmt, lats)
+
+
 def test_formats():
     assert isa.BINARY32.default_nan == 0x7FC00000
     assert isa.BINARY64.default_nan == 0x7FF8000000000000
