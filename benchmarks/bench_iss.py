@@ -14,6 +14,8 @@ sys.path.insert(0, str(ROOT))
 from golden.iss import ISS  # noqa: E402
 from microasm.assembler import assemble_file, assemble_text  # noqa: E402
 
+# the add-slot operations of the loop body are all fadd operations (add, sub, add): one latency,
+# so their results land on write port A in distinct cycles of the 4-cycle body at any fadd latency
 LONG = """
 .data
 a: .float 1.5, 2.5, 3.5, 4.5
@@ -24,7 +26,7 @@ out: .space 4
         loop 20000, e
         ld f2, [a + 1] | add f3, f1, f1 | mul f4, f1, f1
         ld f5, [a + 2] | sub f6, f1, f1 | mul f7, f1, f1 | ldi ar2, 7
-        st f1, [ar1 + 1]+ | mov f10, f1 | mul f9, f1, f1
+        st f1, [ar1 + 1]+ | add f10, f1, f2 | mul f9, f1, f1
 e:      st f2, [out + li]
         halt
 """
