@@ -42,6 +42,7 @@ def test_constructor_rejects(kwargs, exc, msg):
     gc.collect()        # drop the half-built object here, where its warning is filtered
 
 
+@pytest.mark.slow          # a Verilog export and a full Verilator lint of the core
 def test_export_verilog_and_lint(tmp_path, capsys):
     from rtl.sim.verilator import lint
     out = tmp_path / "sub" / "rap.v"

@@ -132,6 +132,7 @@ def test_random_amaranth_binary32(tier):
     _compare(refs, outs, texts, "amaranth32")
 
 
+@pytest.mark.slow          # the binary64 core in the Amaranth simulator: slow to elaborate and run
 @pytest.mark.parametrize("tier", TIER_PARAMS)
 def test_random_amaranth_binary64(tier):
     jobs, refs, texts = _jobs(TIERS["amaranth64"][tier], "binary64", 0.25, ucode_depth=256,
@@ -140,6 +141,7 @@ def test_random_amaranth_binary64(tier):
     _compare(refs, outs, texts, "amaranth64")
 
 
+@pytest.mark.slow          # the public run() on Amaranth; the normal tier runs the engine in test_core_programs
 def test_examples_amaranth_small():
     """The examples on the Amaranth engine, through the public ``run`` (one is enough: they all
     run on Verilator above)."""

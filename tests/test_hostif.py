@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 
 import cocotb  # a declared test dependency: no fallback, missing = failure
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 UCODE_DEPTH = 256
@@ -379,6 +380,7 @@ def _verilog():
     return verilog_text("binary32", UCODE_DEPTH, DMEM_DEPTH)
 
 
+@pytest.mark.slow          # its own cocotb build and run (tens of seconds)
 def test_hostif_cocotb():
     from cocotb_tools.runner import get_runner
 
