@@ -27,7 +27,7 @@ from . import isa
 
 __all__ = ["DEVICES", "PACKAGES", "SPEEDS", "TOOLS", "FlowError", "Device", "Result", "targets",
            "build_target", "wrap", "parse_stat", "parse_modules", "CORE_NOUNITS", "parse_report",
-           "memory_lines", "register_name",
+           "memory_lines", "register_name", "synth_commands", "no_rw_check_commands",
            "run", "format_table", "verilog_registers", "with_latency", "missing_tools", "lut_cells"]
 
 
@@ -201,6 +201,32 @@ def wrap(dut, name):
     w = Wrapper()
     w.chain_width = sum(len(getattr(dut, n)) for n, mb in dut.signature.members.items() if mb.flow == In)
     return w
+
+
+# The memories of rtl/memories.py carry the yosys attribute ``no_rw_check`` (the design never uses the
+# value a read returns when it collides with a write).  yosys applies that attribute in memory_dff,
+# when it merges a read register into a memory; Amaranth's read ports are synchronous already, so
+# nothing applies it and memory_libmap must give the old value on a cross-port collision, which a
+# DP16KD cannot: the 4096-word data memory fell back to 131,072 flip-flops (and a 1.48 M AND-gate
+# ABC9 problem).  The flow therefore sets RD_COLLISION_X_MASK (one bit per read port x write port)
+# on each such memory between yosys' coarse synthesis and its memory mapping.
+MAX_MEMORY_PORTS = 4
+
+
+def no_rw_check_commands(max_ports=MAX_MEMORY_PORTS):
+    """yosys commands that mark every collision of a ``no_rw_check`` memory as don't-care."""
+    return [f"setparam -set RD_COLLISION_X_MASK {r * w}'b{'1' * (r * w)} "
+            f"a:no_rw_check t:$mem_v2 %i r:RD_PORTS={r} %i r:WR_PORTS={w} %i"
+            for r in range(1, max_ports + 1) for w in range(1, max_ports + 1)]
+
+
+def synth_commands(top, options=""):
+    """``synth_ecp5`` for ``top`` in two halves with :func:`no_rw_check_commands` between them."""
+    return [f"synth_ecp5 {options} -top {top} {TO_MEMORY_MAP}", *no_rw_check_commands(),
+            f"synth_ecp5 {options} -top {top} {FROM_MEMORY_MAP}"]
+
+
+TO_MEMORY_MAP, FROM_MEMORY_MAP = "-run begin:map_ram", "-run map_ram:"
 
 
 # --------------------------------------------------------------------------------------------
@@ -407,8 +433,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
         vtext = verilog.convert(top, name="top", emit_src=False)
     (build / "top.v").write_text(vtext)
     options = (synth_options + " -noflatten").strip() if hierarchy else synth_options
-    script = (f"read_verilog top.v\nsynth_ecp5 -top top {options} -json top.json\n"
-              f"tee -q -o stat.json stat -json\n")
+    script = "\n".join(["read_verilog top.v", *synth_commands("top", options), "write_json top.json",
+                         "tee -q -o stat.json stat -json", ""])
     (build / "synth.ys").write_text(script)
     t_yosys = _run([yosys, "-q", "-l", "yosys.log", "synth.ys"], build, "yosys.out", nice)
     cells = parse_stat((build / "stat.json").read_text())

@@ -9,7 +9,7 @@ import pytest
 
 from microasm import cmd_build
 from microasm.cli import main
-from rtl import isa
+from rtl import isa, synth
 from rtl.boards import ulx3s
 
 
@@ -42,7 +42,11 @@ def test_build_plan_has_bridge_pins_and_relative_script(tmp_path, monkeypatch):
     script = (tmp_path / f"build_{ulx3s.NAME}.sh").read_text()
     assert "--25k" in script and "/" not in script.split("set -e", 1)[1].replace("#!/bin/sh", "")
     assert [step for step, _ in ran] == list(ulx3s.STEPS)
-    assert "synth_ecp5 -noflatten -nowidelut" in (tmp_path / f"{ulx3s.NAME}.ys").read_text()
+    ys = (tmp_path / f"{ulx3s.NAME}.ys").read_text()
+    halves = [x.strip() for x in ys.splitlines() if x.strip().startswith("synth_ecp5")]
+    assert len(halves) == 2 and all("-noflatten -nowidelut" in x for x in halves)
+    assert halves[0].index(synth.TO_MEMORY_MAP) and halves[1].endswith(synth.FROM_MEMORY_MAP)
+    assert all(c in ys for c in synth.no_rw_check_commands())
     assert "--seed 3" in ran[1][1] and f"--report {ulx3s.REPORT}" in ran[1][1]
     assert made.seconds == {step: 1.0 for step in ulx3s.STEPS} and made.cells["LUT4"] == 7
     lines = cmd_build.summary(made, "LFE5U-25F")

@@ -199,3 +199,25 @@ def test_command_line_reproduces_the_options():
         assert part in cmd
     assert "--interval" not in synth._command("core", "binary32", "LFE5U-85F", "CABGA381", 8, 100.0,
                                               None, None, False, True)
+
+
+@pytest.mark.fpga
+@pytest.mark.parametrize("mark_collisions", [True, False])
+def test_data_memory_maps_to_block_ram_only_with_the_collision_marks(tmp_path, mark_collisions):
+    """The data memory (two ports that both read and write) infers DP16KD only when the flow marks
+    its collisions don't-care (``no_rw_check`` is not applied by yosys to Amaranth's synchronous
+    read ports); without the marks yosys falls back to flip-flops.  Stops after memory mapping."""
+    from amaranth.back import rtlil
+
+    from rtl.memories import DataMemory
+    missing = synth.missing_tools()
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed (pip install 'rap[fpga]')")
+    (tmp_path / "dm.il").write_text(rtlil.convert(DataMemory(32, isa.DEFAULT_DMEM_DEPTH), name="dm"))
+    commands = [c.replace(synth.FROM_MEMORY_MAP, "-run map_ram:map_ffram") for c in synth.synth_commands("dm")
+                if mark_collisions or not c.startswith("setparam")]
+    (tmp_path / "m.ys").write_text("\n".join(["read_rtlil dm.il", *commands, ""]))
+    synth._run([shutil.which(synth.TOOLS[0]), "-q", "-l", "yosys.log", "m.ys"], tmp_path, "yosys.out", True)
+    lines = synth.memory_lines((tmp_path / "yosys.log").read_text())
+    expected = "mapping memory dm.lane0 via $__DP16KD_" if mark_collisions else "using FF mapping for memory dm.lane0"
+    assert lines == [expected]

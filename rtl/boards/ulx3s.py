@@ -129,9 +129,11 @@ def build(build_dir, *, device=DEFAULT_DEVICE, fmt="binary32", ucode_depth=isa.D
     when a tool fails (nextpnr fails when the board clock is not met)."""
     build_dir = Path(build_dir)
     build_dir.mkdir(parents=True, exist_ok=True)
+    second = synth.synth_commands(NAME, synth_options)[1:]        # Amaranth's script holds the first
     plan = platform(device).build(ULX3STop(fmt, ucode_depth, dmem_depth, baud), name=NAME,
-                                  build_dir=str(build_dir), do_build=False, synth_opts=synth_options,
-                                  script_after_synth=f"tee -q -o {STAT} stat -json",
+                                  build_dir=str(build_dir), do_build=False,
+                                  synth_opts=f"{synth_options} {synth.TO_MEMORY_MAP}",
+                                  script_after_synth="\n".join([*second, f"tee -q -o {STAT} stat -json"]),
                                   nextpnr_opts=f"--report {REPORT} {pnr_options}".strip())
     plan.extract(str(build_dir))
     seconds = {}
