@@ -1,6 +1,6 @@
 """The ULX3S board top and ``microasm build``: the Amaranth build plan (pins, script with the
 yowasp tools' relative paths), and the command's misuse and missing-tool errors.  The bitstream
-build itself takes tens of minutes on the 2-core machine: it is the slow ``fpga`` test."""
+build itself takes about 75 minutes on the 2-core machine: it is the slow, opt-in ``fpga`` test."""
 
 import json
 import os
@@ -93,7 +93,7 @@ def test_build_missing_tools(monkeypatch, capsys):
 @pytest.mark.fpga
 def test_board_bitstream(tmp_path):
     if os.environ.get("RAP_BITSTREAM") != "1":
-        pytest.skip("a full-core bitstream build takes about an hour on 2 cores: opt in with RAP_BITSTREAM=1")
+        pytest.skip("a full-core bitstream build takes about 75 min on 2 cores: opt in with RAP_BITSTREAM=1")
     if ulx3s.missing_tools():
         pytest.skip(f"{', '.join(ulx3s.missing_tools())} not installed (pip install 'rap[fpga]')")
     made = ulx3s.build(tmp_path / "b", device="LFE5U-85F", ucode_depth=isa.DEFAULT_UCODE_DEPTH,
