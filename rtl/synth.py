@@ -399,8 +399,16 @@ def _run(cmd, cwd, log_name, nice):
     return elapsed
 
 
+# LUT positions per cell: a CCU2C is two; a TRELLIS_DPR16X4 (16 x 4 bits of distributed RAM) is the
+# four LUTs of two slices as RAM plus two for its write port (RAMW).  With these weights the count
+# is nextpnr-ecp5's "Total LUT4s" before packing (36,618 for the binary32 core at CORDIC interval 11,
+# docs/fpga.md), the figure that decides whether a design fits.
+LUT_WEIGHTS = {"LUT4": 1, "CCU2C": 2, "DPR16X4": 6}
+
+
 def lut_cells(cells):
-    return cells["LUT4"] + 2 * cells["CCU2C"] + 2 * cells["DPR16X4"]
+    """The LUT positions ``cells`` (yosys cell counts by column) take on an ECP5."""
+    return sum(w * cells[c] for c, w in LUT_WEIGHTS.items())
 
 
 def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed=8, freq=100.0,

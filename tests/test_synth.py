@@ -23,7 +23,14 @@ def test_parse_stat_counts_cells_by_type():
     for cell, col in synth.CELL_COLUMNS:
         assert cells[col] == raw.get(cell, 0)
     assert cells["LUT4"] > 0 and cells["FF"] > 0
-    assert synth.lut_cells(cells) == cells["LUT4"] + 2 * cells["CCU2C"] + 2 * cells["DPR16X4"]
+
+
+def test_lut_cells_is_nextpnrs_count_before_packing():
+    """The binary32 core at CORDIC interval 11 (docs/fpga.md): yosys 24,736 LUT4, 1,909 CCU2C and
+    1,344 DPR16X4; nextpnr-ecp5 reported "Total LUT4s: 36618/43848" for it before packing."""
+    cells = dict.fromkeys((col for _, col in synth.CELL_COLUMNS), 0)
+    cells.update(LUT4=24_736, FF=5_672, CCU2C=1_909, MULT18X18D=15, DP16KD=50, DPR16X4=1_344)
+    assert synth.lut_cells(cells) == 36_618
 
 
 def test_parse_report_fmax_and_critical_path():
@@ -179,7 +186,7 @@ def test_parse_modules_sums_each_submodule_tree():
                         "\\top.coreother": mod(LUT4=100)}}
     rows = synth.parse_modules(stat, "core")
     assert set(rows) == {"core (own logic)", "rf", "seq"}
-    assert rows["rf"]["LUT4"] == 15 and rows["rf"]["DPR16X4"] == 4 and synth.lut_cells(rows["rf"]) == 23
+    assert rows["rf"]["LUT4"] == 15 and rows["rf"]["DPR16X4"] == 4 and synth.lut_cells(rows["rf"]) == 15 + 6 * 4
     assert rows["seq"]["CCU2C"] == 7 and rows["core (own logic)"]["FF"] == 2
 
 
