@@ -211,10 +211,10 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
                 report(a, "sq_count", "error", "loop count 0 is not allowed (1..65535)")
             loops.append((a, a + 1, e.target))
     for la, s, end in loops:
-        for b in range(max(s, end - 2), end + 1):
+        for b in range(max(s, end - isa.LOOP_TAIL + 1), end + 1):
             if eff[b].seq != SeqOp.NEXT:
                 report(b, "sq_op", "error",
-                       f"no sequencer operation is allowed in the last 3 microinstructions of a loop body "
+                       f"no sequencer operation is allowed in the last {isa.LOOP_TAIL} microinstructions of a loop body "
                        f"(the loop at {_loc(infos, la)} ends at {_loc(infos, end)})")
         depth = sum(1 for _, s2, e2 in loops if s2 <= s and end <= e2)
         if depth > isa.LOOP_DEPTH:

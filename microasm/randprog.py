@@ -294,8 +294,8 @@ class Generator:
         body = []
         if r.random() < 0.5:
             self.block(body, depth + 1, True, loops + 1, swloops, calls_ok, budget)
-        # the last three instructions of a body are plain (NEXT); the body ends quiescent
-        n = r.randint(3, max(3, int(6 * self.size)))
+        # the last isa.LOOP_TAIL instructions of a body are plain (NEXT); the body ends quiescent
+        n = r.randint(isa.LOOP_TAIL, max(isa.LOOP_TAIL, int(6 * self.size)))
         self.segment(body, n, True)
         body[-1] = f"{end}: {body[-1]}"
         out.extend(body)

@@ -1,14 +1,14 @@
 """The 16-bit address ALU: address registers ar0..ar7 (ar0 reads as zero), strides, Z/N flags,
-post-increment, and the decode-stage address generator of the memory slot.
+post-increment, and the read-stage address generator of the memory slot.
 
 Issue stage (cycle t, when ``issue`` is high): the ALU operation of ``docs/architecture.md``
 reads ``ar``/``stride`` as they are at the start of the cycle and writes ar, stride and Z/N at
 the end of it; a LD/ST with POSTINC adds ``stride[ar]`` to ``ar`` (the ALU wins when it writes the
 same register).
 
-Decode stage (cycle t-1 for an instruction issuing in t): ``d_addr`` is the data address of the
+Read stage R (cycle t-1 for an instruction issuing in t): ``r_addr`` is the data address of the
 memory slot computed from the address registers *as they will be at the start of cycle t*
-(``ar_next``: this cycle's ALU and post-increment writes forwarded), so address generation in D
+(``ar_next``: this cycle's ALU and post-increment writes forwarded), so address generation in R
 sees the same values as the ISA's "read at issue".
 """
 
@@ -35,11 +35,11 @@ class AddressALU(wiring.Component):
             "i_mem": In(1),          # the issuing instruction has a LD or ST
             "i_mode": In(2),
             "i_ar": In(3),
-            "d_ar": In(3),
-            "d_off": In(16),
-            "d_mode": In(2),
-            "d_li": In(16),
-            "d_addr": Out(16),
+            "r_ar": In(3),
+            "r_off": In(16),
+            "r_mode": In(2),
+            "r_li": In(16),
+            "r_addr": Out(16),
             "z": Out(1),
             "n": Out(1),
             **{f"ar_{k}": Out(16) for k in range(n)},
@@ -94,7 +94,7 @@ class AddressALU(wiring.Component):
             pinc_val.eq(ar_a[self.i_ar] + st_a[self.i_ar]),
         ]
 
-        # ---- next values (registered, and forwarded to the decode-stage address generator)
+        # ---- next values (registered, and forwarded to the read-stage address generator)
         ar_next = [Const(0, 16)]
         for k in range(1, n):
             nxt = Signal(16, name=f"ar{k}_next")
@@ -105,15 +105,15 @@ class AddressALU(wiring.Component):
             with m.If(stride_we & (self.i_d == k)):
                 m.d.sync += st[k].eq(self.i_imm)
 
-        # ---- decode stage: address generation.  The base is ar_next[d_ar], selected as "this
+        # ---- read stage: address generation.  The base is ar_next[r_ar], selected as "this
         # cycle's ALU result, else its post-increment, else the register" after one 8:1 multiplexer
         # of the registers, so the ALU adder feeds a 3:1 multiplexer and not the 8:1 one; the
         # offset sum is formed beside it, so one adder follows the base.
-        hit_alu, hit_pinc = Signal(name="d_base_alu"), Signal(name="d_base_pinc")
-        m.d.comb += [hit_alu.eq(alu_we & (self.i_d == self.d_ar)),
-                     hit_pinc.eq(pinc_we & (self.i_ar == self.d_ar))]
-        base, offset = Signal(16, name="d_base"), Signal(16, name="d_offset")
-        m.d.comb += [base.eq(Mux(hit_alu, res, Mux(hit_pinc, pinc_val, ar_a[self.d_ar]))),
-                     offset.eq(self.d_off + Mux(self.d_mode == AddrMode.INDEXED, self.d_li, 0))]
-        m.d.comb += self.d_addr.eq(base + offset)
+        hit_alu, hit_pinc = Signal(name="r_base_alu"), Signal(name="r_base_pinc")
+        m.d.comb += [hit_alu.eq(alu_we & (self.i_d == self.r_ar)),
+                     hit_pinc.eq(pinc_we & (self.i_ar == self.r_ar))]
+        base, offset = Signal(16, name="r_base"), Signal(16, name="r_offset")
+        m.d.comb += [base.eq(Mux(hit_alu, res, Mux(hit_pinc, pinc_val, ar_a[self.r_ar]))),
+                     offset.eq(self.r_off + Mux(self.r_mode == AddrMode.INDEXED, self.r_li, 0))]
+        m.d.comb += self.r_addr.eq(base + offset)
         return m

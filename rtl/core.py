@@ -10,7 +10,7 @@ ports are the host bus of ``docs/architecture.md``::
     bus_rdata Out(32)  valid in the cycle after bus_re
     done      Out(1)   STATUS.done (for an interrupt line; the host may as well poll STATUS)
 
-Structure (one module per function): :class:`rtl.sequencer.Sequencer` (F/D/I pipeline, loops,
+Structure (one module per function): :class:`rtl.sequencer.Sequencer` (F/D/R/I pipeline, loops,
 calls, halt, cycle counter), :class:`rtl.addralu.AddressALU`, :class:`rtl.regfile.RegFile`,
 :class:`rtl.memories.MicrocodeMemory` and :class:`rtl.memories.DataMemory`, and the units of
 ``rtl/fpu`` and ``rtl/cordic.py``.  See ``docs/core.md``.
@@ -89,7 +89,7 @@ def _delay(m, value, n, name):
 
 
 # Register-file ports: write ports lowest priority first (``isa.WRITE_PRIORITY``: C2, C, D, M, A, L),
-# read ports (the f-register fields read in D)
+# read ports (the f-register fields: addresses from the word in D, read in R)
 WRITE_PORTS = tuple(p.name.lower() for p in isa.WRITE_PRIORITY)
 READ_PORTS = ("a_s1", "a_s2", "m_s1", "m_s2", "x_s1", "x_s2", "mem_r")
 
@@ -97,8 +97,8 @@ READ_PORTS = ("a_s1", "a_s2", "m_s1", "m_s2", "x_s1", "x_s2", "mem_r")
 # GTKWave view from it).  Rows (group path, signal name in the RAP scope, kind); kind is "float" (a
 # floating-point bus), "dec" (a number, address or register index), an ISA enum (shown by member
 # name) or None (bits, in hex).
-SEQ_PROBES = ("fetch_pc", "d_pc", "i_pc", "issue", "busy", "done", "cycles", "halt_reason", "halt_pc")
-_SEQ_KINDS = {"fetch_pc": "dec", "d_pc": "dec", "i_pc": "dec", "cycles": "dec", "halt_reason": isa.HaltReason,
+SEQ_PROBES = ("fetch_pc", "d_pc", "r_pc", "i_pc", "issue", "busy", "done", "cycles", "halt_reason", "halt_pc")
+_SEQ_KINDS = {"fetch_pc": "dec", "d_pc": "dec", "r_pc": "dec", "i_pc": "dec", "cycles": "dec", "halt_reason": isa.HaltReason,
               "halt_pc": "dec"}
 _UNIT_PROBES = {"fcmp": ("o_fcc",), "cordic": ("o_result2",)}
 SLOT_NAMES = {"add": "add slot", "mul": "multiply slot", "xfn": "divide/sqrt/CORDIC slot", "mem": "memory slot",
@@ -193,23 +193,24 @@ class RAP(wiring.Component):
         f = isa.csr_field(CSR.MODE, "fast")
         return self.csr[CSR.MODE][f.lsb]
 
-    # ---- D stage ---------------------------------------------------------------------------
+    # ---- D and R stages ---------------------------------------------------------------------
 
     def _decode_stage(self):
-        """Operand read (write-through register file) and address generation, registered into I."""
+        """D: the register file takes the read addresses from the word (and registers them).
+        R: operand read (write-through register file) and address generation, registered into I."""
         m, seq, rf, alu = self._m, self.seq, self.rf, self.alu
-        d = seq.d_insn
+        d, r = seq.d_insn, seq.r_insn
         for k, name in enumerate(READ_PORTS):
             m.d.comb += rf.rd_addr[k].eq(getattr(d, name))
-        m.d.comb += [alu.d_ar.eq(d.mem_ar), alu.d_off.eq(d.mem_off), alu.d_mode.eq(d.mem_mode),
-                     alu.d_li.eq(seq.d_li)]
+        m.d.comb += [alu.r_ar.eq(r.mem_ar), alu.r_off.eq(r.mem_off), alu.r_mode.eq(r.mem_mode),
+                     alu.r_li.eq(seq.r_li)]
         self.opnd = {}
         for k, name in enumerate(READ_PORTS):
-            r = Signal(self.fmt.width, name=f"i_{name}_val")
-            m.d.sync += r.eq(rf.rd_data[k])
-            self.opnd[name] = r
+            v = Signal(self.fmt.width, name=f"i_{name}_val")
+            m.d.sync += v.eq(rf.rd_data[k])
+            self.opnd[name] = v
         self.i_addr = Signal(16, name="i_addr")
-        m.d.sync += self.i_addr.eq(alu.d_addr)
+        m.d.sync += self.i_addr.eq(alu.r_addr)
 
     # ---- I stage: slots ----------------------------------------------------------------------
 
@@ -459,37 +460,47 @@ class RAP(wiring.Component):
         return word
 
     def _debug_read(self):
-        """The debug region (while idle): f-register lanes, ar[k], stride[k], Z/N/fcc."""
+        """The debug region (while idle): ar[k], stride[k], Z/N/fcc as a word for this cycle's
+        read; the f-register lanes come from the register file one cycle later (it registers the
+        address like an operand address), so :meth:`_host_reads` takes them from ``dbg_freg``."""
         m, alu, rf, seq = self._m, self.alu, self.rf, self.seq
         word = Signal(32, name="debug_rdata")
         dbg = self.bus_addr[:8]
-        m.d.comb += rf.dbg_addr.eq(dbg[1:7])
+        held = Signal(6, name="debug_freg_addr")       # the last read's register: the data holds
+        with m.If(self.bus_re):
+            m.d.sync += held.eq(dbg[1:7])
+        m.d.comb += rf.dbg_addr.eq(Mux(self.bus_re, dbg[1:7], held))
+        self.dbg_freg = Signal(name="debug_freg")      # this cycle's read is an f-register lane
+        m.d.comb += self.dbg_freg.eq(self._region("debug") & ~seq.busy & (dbg < 0x80))
         with m.If(~seq.busy):
-            with m.If(dbg < 0x80):
-                if self.fmt.width == 64:
-                    m.d.comb += word.eq(rf.dbg_data.word_select(dbg[0], 32))
-                else:
-                    m.d.comb += word.eq(Mux(dbg[0], 0, rf.dbg_data))
-            with m.Elif(dbg < 0x88):
+            with m.If((dbg >= 0x80) & (dbg < 0x88)):
                 m.d.comb += word.eq(Array(alu.ar)[dbg[:3]])
-            with m.Elif(dbg < 0x90):
+            with m.Elif((dbg >= 0x88) & (dbg < 0x90)):
                 m.d.comb += word.eq(Array(alu.stride)[dbg[:3]])
             with m.Elif(dbg == 0x90):
                 m.d.comb += word.eq(Cat(alu.z, alu.n, self.fcc))
         return word
 
+    def _freg_lane(self, hi):
+        """The debug read's f-register lane (``hi``: bits 63:32 in binary64; 0 in binary32)."""
+        if self.fmt.width == 64:
+            return self.rf.dbg_data.word_select(hi, 32)
+        return Mux(hi, 0, self.rf.dbg_data)
+
     def _host_reads(self):
-        """bus_rdata: CSR and debug reads registered here; data memory from its synchronous port;
-        the microcode region reads 0."""
+        """bus_rdata: CSR and debug reads registered here; data memory from its synchronous port,
+        debug f-register lanes from the register file's registered read; the microcode region
+        reads 0."""
         m = self._m
         csr_word, dbg_word = self._csr_read(), self._debug_read()
         rdata = Signal(32, name="host_rdata")
         m.d.comb += rdata.eq(Mux(self._region("csr"), csr_word, Mux(self._region("debug"), dbg_word, 0)))
         rdata_q = Signal(32, name="host_rdata_q")
-        dm_q = Signal(name="host_read_dmem")
+        dm_q, freg_q, lane_q = Signal(name="host_read_dmem"), Signal(name="host_read_freg"), Signal(name="host_lane")
         with m.If(self.bus_re):
-            m.d.sync += [rdata_q.eq(rdata), dm_q.eq(self.dm_sel)]
-        m.d.comb += self.bus_rdata.eq(Mux(dm_q, self.dmem.h_rdata, rdata_q))
+            m.d.sync += [rdata_q.eq(rdata), dm_q.eq(self.dm_sel), freg_q.eq(self.dbg_freg),
+                         lane_q.eq(self.bus_addr[0])]
+        m.d.comb += self.bus_rdata.eq(Mux(dm_q, self.dmem.h_rdata, Mux(freg_q, self._freg_lane(lane_q), rdata_q)))
 
     # ---- waveform probes ---------------------------------------------------------------------
 

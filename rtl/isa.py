@@ -23,7 +23,8 @@ __all__ = [
     "Field", "FIELDS", "WORD_BITS", "HEX_DIGITS", "OpInfo", "OPS", "MNEMONICS",
     "WritePort", "WRITE_PRIORITY", "PORT_A_UNITS", "Unit", "UNITS", "latency", "issue_interval", "issue_rules",
     "CORDIC_INTERVAL",
-    "NUM_FREGS", "NUM_AREGS", "CALL_DEPTH", "LOOP_DEPTH", "BRANCH_PENALTY", "PIPELINE_FILL",
+    "NUM_FREGS", "NUM_AREGS", "CALL_DEPTH", "LOOP_DEPTH", "PRE_ISSUE_STAGES", "BRANCH_PENALTY", "PIPELINE_FILL",
+    "LOOP_TAIL",
     "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "CSRField", "CSRInfo", "CSR_MAP", "csr_field",
     "csr_markdown", "HOST_REGION", "MAGIC",
     "encode", "decode", "NOP_WORD", "amaranth_layout", "markdown_tables",
@@ -205,8 +206,14 @@ NUM_FREGS = 64          # f0..f63, format width each
 NUM_AREGS = 8           # ar0..ar7, 16 bits; ar0 reads as zero and is never written
 CALL_DEPTH = 8          # return-address stack
 LOOP_DEPTH = 4          # nested hardware loops
-BRANCH_PENALTY = 2      # bubble cycles after a taken BR, a CALL or a RET
-PIPELINE_FILL = 2       # cycles from start to the first issue (fetch, decode)
+# The pipeline: F (fetch), D (decode: the word arrives, register-file addresses registered),
+# R (operand read), I (issue).  Every timing rule of the sequencer follows from the number of
+# stages in front of I:
+PRE_ISSUE_STAGES = 3    # F, D, R
+BRANCH_PENALTY = PRE_ISSUE_STAGES      # bubble cycles after a taken BR, a CALL or a RET (F, D, R killed)
+PIPELINE_FILL = PRE_ISSUE_STAGES       # cycles from start to the first issue (fetch, decode, read)
+LOOP_TAIL = PRE_ISSUE_STAGES + 1       # the last LOOP_TAIL instructions of a loop body are plain (NEXT):
+                                       # when F fetches the end, they are in F, D, R and I
 DEFAULT_UCODE_DEPTH = 4096
 DEFAULT_DMEM_DEPTH = 4096
 MAGIC = 0x52415000      # "RAP\0"; the low byte of the ID CSR holds the format width
@@ -601,7 +608,8 @@ def markdown_tables() -> str:
            f"Microinstruction: {WORD_BITS} bits ({HEX_DIGITS} hex digits per `$readmemh` line), "
            f"{NUM_FREGS} f-registers, {NUM_AREGS} address registers, return stack {CALL_DEPTH}, "
            f"loop stack {LOOP_DEPTH}, taken-branch penalty {BRANCH_PENALTY} cycles, "
-           f"pipeline fill {PIPELINE_FILL} cycles.", "",
+           f"pipeline fill {PIPELINE_FILL} cycles ({PRE_ISSUE_STAGES} stages before issue), "
+           f"the last {LOOP_TAIL} instructions of a loop body carry no sequencer operation.", "",
            "## Fields (least-significant first)", "",
            "| field | bits | slot | values | meaning |", "|---|---|---|---|---|"]
     for f in FIELDS:

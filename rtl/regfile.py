@@ -1,16 +1,17 @@
-"""The f-register file: ``isa.NUM_FREGS`` registers of the format width.
+"""The f-register file: ``isa.NUM_FREGS`` registers of the format width, read over two pipeline
+stages (D and R of ``rtl/sequencer.py``).
 
 * ``n_write`` write ports, listed lowest priority first: when several ports write one register
   in one cycle, the highest-numbered port wins (the core gives it its six ports C2, C, D, M, A, L
   in the order of ``isa.WRITE_PRIORITY``, so that the priority of ``docs/architecture.md`` holds:
   L > A > M > D > C > C2; port A's four units share one port through the core's selector).
-* ``n_read`` decode-stage read ports with write-through: ``rd_data[k]`` is the value register
-  ``rd_addr[k]`` will hold at the start of the next cycle (this cycle's writes included), so an
-  operand read in D and registered into I is exactly "the register as it is at the start of the
-  issue cycle".
-* a debug read (``dbg_addr``/``dbg_data``, the current value) for the host; it borrows the last
-  read port while ``dbg_en`` is high (the core raises it only while idle, when no operand read
-  matters), so it costs no bank of its own.
+* ``n_read`` read ports.  ``rd_addr[k]`` is presented in D (straight from the microcode word) and
+  registered here; in the next cycle (R) ``rd_data[k]`` is the value that register will hold at
+  the start of the cycle after R (the R cycle's writes included), so an operand registered into
+  I is exactly "the register as it is at the start of the issue cycle".
+* a debug read for the host: ``dbg_addr`` is registered like a read address (it borrows the last
+  read port while ``dbg_en`` is high; the core raises it only while idle, when no operand read
+  matters) and ``dbg_data`` is the register's value in the next cycle.
 
 Implementation: a *live-value table* (LVT) multi-port memory built from one-write, one-read RAMs,
 the organisation that maps to FPGA distributed RAM (ECP5 ``TRELLIS_DPR16X4``: 16 words x 4 bits,
@@ -25,16 +26,22 @@ one synchronous write port and one asynchronous read port):
   to flip-flops; Verilator simulates it as an array, one store per write instead of a compare per
   register and port), and beside it a valid bit per register (flip-flops reset to 0, since a
   memory has no reset): an invalid entry reads as ``n_write``, the code of "never written", which
-  reads as 0 (a register reads 0 until its first write after reset);
-* a read selects bank ``(lvt[addr], k)``; then the write-through bypass takes this cycle's write
-  to the same register, if any.
+  reads as 0 (a register reads 0 until its first write after reset).
+
+The read, split over the two stages so that the microcode memory's output drives only
+registers and the LVT:
+
+* D: the LVT is read at the word's address, with a bypass of the D cycle's writes (the port that
+  writes the register now is its live port from the next cycle on); the live code and the address
+  are registered.  The address register is replicated per write port (one copy per bank group,
+  ``keep`` so that the synthesiser does not merge them): each copy drives one write port's banks.
+* R: each bank is read asynchronously at the registered address, the registered live code selects
+  the bank, then the write-through takes the R cycle's write to the same register, if any.
 
 Priority is resolved before the banks, so at most one port writes a register in a cycle and
 the LVT entry names exactly the bank holding the current value.  Why distributed RAM and not
-block RAM: the operands are read in D from the microinstruction that the microcode memory has
-just delivered and are needed in the same cycle; a block RAM's synchronous read would need the
-addresses a cycle earlier (a longer pipeline), and its 512 x 36 geometry would waste 7/8 of each
-DP16KD on a 64-word bank.
+block RAM: a 64-word bank would waste 7/8 of a DP16KD (512 x 36), and a block RAM's synchronous
+read would need its address one stage earlier still, from the fetch.
 """
 
 from amaranth.hdl import Const, Module, Mux, Signal, unsigned
@@ -78,10 +85,11 @@ class RegFile(wiring.Component):
         return en
 
     def _lvt(self, m, en, addrs):
-        """The live-value table: per read address the code of the write port that wrote the
-        register last, ``n_write`` for "never written".  A memory (one write port per register-file
-        write port; at most one port's write survives per register) read asynchronously, and a
-        valid bit per register (flip-flops, reset: a memory has no reset) for "never written"."""
+        """The live-value table read in D: per read address the code of the write port that will
+        hold the register's value at the start of the next cycle (``n_write``: never written).
+        A memory (one write port per register-file write port; at most one port's write survives
+        per register) read asynchronously, a valid bit per register (flip-flops, reset: a memory has
+        no reset) for "never written", and a bypass of this cycle's writes."""
         code_bits = self.n_write.bit_length()          # codes 0..n_write (n_write: never written)
         mem = Memory(shape=unsigned(code_bits), depth=self.nregs, init=[])
         m.submodules.lvt = mem
@@ -95,10 +103,28 @@ class RegFile(wiring.Component):
         codes = []
         for k, addr in enumerate(addrs):
             rp = mem.read_port(domain="comb")
+            stored = Mux(valid.bit_select(addr, 1), rp.data, self.n_write)
             live = Signal(code_bits, name=f"rd{k}_live")
-            m.d.comb += [rp.addr.eq(addr), live.eq(Mux(valid.bit_select(addr, 1), rp.data, self.n_write))]
-            codes.append(live)
+            m.d.comb += [rp.addr.eq(addr), live.eq(stored)]
+            for p in range(self.n_write):                   # at most one surviving write hits
+                with m.If(en[p] & (self.wr_addr[p] == addr)):
+                    m.d.comb += live.eq(p)
+            r_live = Signal(code_bits, name=f"rd{k}_live_r")
+            m.d.sync += r_live.eq(live)
+            codes.append(r_live)
         return codes
+
+    def _address_registers(self, m, addrs):
+        """Per read port and write port, a copy of the registered read address (R stage)."""
+        out = []
+        for k, addr in enumerate(addrs):
+            copies = []
+            for p in range(self.n_write):
+                r = Signal.like(addr, name=f"rd{k}_addr_r{p}", attrs={"keep": 1})
+                m.d.sync += r.eq(addr)
+                copies.append(r)
+            out.append(copies)
+        return out
 
     def elaborate(self, platform):
         m = Module()
@@ -109,7 +135,8 @@ class RegFile(wiring.Component):
         m.d.comb += shared.eq(Mux(self.dbg_en, self.dbg_addr, self.rd_addr[last]))
         addrs[last] = shared
         codes = self._lvt(m, en, addrs)
-        # bank outputs: bank_out[p][k]
+        r_addr = self._address_registers(m, addrs)
+        # bank outputs in R: bank_out[p][k], read at write port p's copy of read port k's address
         bank_out = [[None] * self.n_read for _ in range(self.n_write)]
         for p in range(self.n_write):
             mem = Memory(shape=unsigned(self.width), depth=self.nregs, init=[])
@@ -118,23 +145,25 @@ class RegFile(wiring.Component):
             m.d.comb += [wp.en.eq(en[p]), wp.addr.eq(self.wr_addr[p]), wp.data.eq(self.wr_data[p])]
             for k in range(self.n_read):
                 rp = mem.read_port(domain="comb")
-                m.d.comb += rp.addr.eq(addrs[k])
+                m.d.comb += rp.addr.eq(r_addr[k][p])
                 bank_out[p][k] = rp.data
         for k in range(self.n_read):
-            live = codes[k]
-            stored = Signal(self.width, name=f"rd{k}_reg")
-            # a multiplexer tree on the LVT code; codes from n_write up ("never written") read 0
-            inputs = [bank_out[p][k] for p in range(self.n_write)]
-            inputs += [Const(0, self.width)] * ((1 << len(live)) - len(inputs))
-            m.d.comb += stored.eq(_select(inputs, live))
-            # write-through: at most one surviving write targets the register (priority resolved)
-            hits = [(en[p] & (self.wr_addr[p] == addrs[k]), self.wr_data[p]) for p in range(self.n_write)]
-            nohit = ~_any([h for h, _ in hits])
-            value = Signal(self.width, name=f"rd{k}_value")
-            m.d.comb += value.eq(_one_hot_or(hits + [(nohit, stored)]))
-            m.d.comb += self.rd_data[k].eq(value)
+            self._read_port(m, k, en, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
         m.d.comb += self.dbg_data.eq(self.rd_data[last])
         return m
+
+    def _read_port(self, m, k, en, live, r_addr, banks):
+        """R stage of read port ``k``: the live bank, then the write-through of this cycle's write."""
+        stored = Signal(self.width, name=f"rd{k}_reg")
+        # a multiplexer tree on the LVT code; codes from n_write up ("never written") read 0
+        inputs = banks + [Const(0, self.width)] * ((1 << len(live)) - len(banks))
+        m.d.comb += stored.eq(_select(inputs, live))
+        # write-through: at most one surviving write targets the register (priority resolved)
+        hits = [(en[p] & (self.wr_addr[p] == r_addr[p]), self.wr_data[p]) for p in range(self.n_write)]
+        nohit = ~_any([h for h, _ in hits])
+        value = Signal(self.width, name=f"rd{k}_value")
+        m.d.comb += value.eq(_one_hot_or(hits + [(nohit, stored)]))
+        m.d.comb += self.rd_data[k].eq(value)
 
 
 def _any(terms):

@@ -1,18 +1,24 @@
-"""The microsequencer: the three-stage pipeline F (fetch), D (decode), I (issue), the hardware
-loop stack, the return-address stack, halting, the cycle counter and the drain of in-flight
-results.
+"""The microsequencer: the four-stage pipeline F (fetch), D (decode), R (operand read), I
+(issue), the hardware loop stack, the return-address stack, halting, the cycle counter and the
+drain of in-flight results.
 
-Pipeline (no stalls, ever):
+Pipeline (no stalls, ever; ``isa.PRE_ISSUE_STAGES`` = 3 stages in front of I):
 
 * **F** presents ``f_pc`` to the microcode memory (synchronous read).  The loop stack lives here:
   when ``f_pc`` is the end address of the innermost active loop and iterations remain, the next
   fetch is the loop's first body instruction (zero overhead); on the last iteration the entry
   is popped.  Each fetched instruction carries its loop index ``li`` down the pipeline.
-* **D** holds the fetched word.  A LOOP instruction in D pushes its entry (start = pc+1, end =
-  target, count); the fetch in the same cycle already sees it (bypass), so one-instruction bodies
-  work.  A LOOP that finds the stack full does not push and faults when it reaches I.
-* **I** holds the issuing instruction.  BR/CALL/RET act here: a taken one kills D and F and
-  redirects the fetch, so the next instruction issues ``BRANCH_PENALTY`` (2) cycles later.
+* **D** holds the fetched word (``d_insn``, straight from the block RAM); the register file
+  registers its read addresses from it.  A LOOP instruction in D pushes its entry (start = pc+1,
+  end = target, count); the fetch in the same cycle already sees it (bypass), so one-instruction
+  bodies work.  A LOOP that finds the stack full does not push and faults when it reaches I.
+* **R** holds the word registered (``r_insn``): the register file reads its banks, the address
+  ALU forms the data address.  A taken BR/CALL/RET in I kills the LOOP in R; the entry it pushed
+  in D is popped again (``r_pushed``), so the loop stack is as if the LOOP had never been fetched.
+* **I** holds the issuing instruction.  BR/CALL/RET act here: a taken one kills R, D and F and
+  redirects the fetch, so the next instruction issues ``BRANCH_PENALTY`` (3) cycles later.  The
+  last ``isa.LOOP_TAIL`` (4) instructions of a loop body are in F, D, R and I when F commits to
+  the loop-back, hence the checker's loop-end rule.
 
 Halting follows ``docs/architecture.md`` (and ``golden/iss.py``): HALT and the stack faults stop
 issue after their instruction (whose other slots act); ABORT (the cycle after the host's write),
@@ -36,6 +42,9 @@ from .isa import Cond, HaltReason, SeqOp
 __all__ = ["Sequencer"]
 
 LAYOUT = isa.amaranth_layout()
+# the stages this sequencer implements in front of I (F, D, R); the ISA's timing derives from it
+STAGES_BEFORE_ISSUE = 3
+assert isa.PRE_ISSUE_STAGES == STAGES_BEFORE_ISSUE, "rtl.isa.PRE_ISSUE_STAGES must match the sequencer"
 
 
 class State(enum.IntEnum):
@@ -69,6 +78,13 @@ class _Values:
     pass
 
 
+def _pop(m, lstack):
+    """Shift the loop stack up by one entry (the top is dropped)."""
+    for k in range(len(lstack) - 1):
+        m.d.sync += lstack[k].eq(lstack[k + 1])
+    m.d.sync += lstack[-1].valid.eq(0)
+
+
 class Sequencer(wiring.Component):
     def __init__(self, ucode_depth):
         self.depth = ucode_depth
@@ -89,6 +105,10 @@ class Sequencer(wiring.Component):
             "d_pc": Out(17),
             "d_li": Out(16),
             "d_insn": Out(LAYOUT),
+            "r_valid": Out(1),
+            "r_pc": Out(17),
+            "r_li": Out(16),
+            "r_insn": Out(LAYOUT),
             "issue": Out(1),
             "i_pc": Out(17),
             "i_li": Out(16),
@@ -114,13 +134,16 @@ class Sequencer(wiring.Component):
         return m
 
     def _pipeline_signals(self, m, c):
-        """State, the F/D/I stage registers, the counters and halt registers, and the outputs."""
+        """State, the F/D/R/I stage registers, the counters and halt registers, and the outputs."""
         state = Signal(2, name="state")
         running = Signal()
         m.d.comb += [running.eq(state == State.RUN), self.running.eq(running),
                      self.busy.eq(state != State.IDLE)]
         f_pc = Signal(17, name="f_pc")
         d_valid, d_pc, d_li = Signal(name="d_valid"), Signal(17, name="d_pc"), Signal(16, name="d_li")
+        r_valid, r_pc, r_li = Signal(name="r_valid"), Signal(17, name="r_pc"), Signal(16, name="r_li")
+        r_word = Signal(LAYOUT, name="r_word")
+        r_lovf, r_pushed = Signal(name="r_loop_overflow"), Signal(name="r_loop_pushed")
         i_valid, i_pc, i_li = Signal(name="i_valid"), Signal(17, name="i_pc"), Signal(16, name="i_li")
         i_word = Signal(LAYOUT, name="i_word")
         i_lovf = Signal(name="i_loop_overflow")
@@ -135,11 +158,13 @@ class Sequencer(wiring.Component):
             self.fetch_addr.eq(f_pc[:self.abits]),
             d_insn.eq(self.fetch_data),
             self.d_insn.eq(d_insn), self.d_valid.eq(d_valid), self.d_pc.eq(d_pc), self.d_li.eq(d_li),
+            self.r_insn.eq(r_word), self.r_valid.eq(r_valid), self.r_pc.eq(r_pc), self.r_li.eq(r_li),
             self.i_insn.eq(i_word), self.i_pc.eq(i_pc), self.i_li.eq(i_li),
             self.cycles.eq(cycles), self.done.eq(done), self.halt_reason.eq(halt_reason),
             self.halt_pc.eq(halt_pc),
         ]
         c.__dict__.update(state=state, running=running, f_pc=f_pc, d_valid=d_valid, d_pc=d_pc, d_li=d_li,
+                          r_valid=r_valid, r_pc=r_pc, r_li=r_li, r_word=r_word, r_lovf=r_lovf, r_pushed=r_pushed,
                           i_valid=i_valid, i_pc=i_pc, i_li=i_li, i_word=i_word, i_lovf=i_lovf, cycles=cycles,
                           pending=pending, done=done, halt_reason=halt_reason, halt_pc=halt_pc,
                           abort_req=abort_req, d_insn=d_insn)
@@ -179,7 +204,7 @@ class Sequencer(wiring.Component):
         oor = Signal()
         m.d.comb += oor.eq(c.i_valid & (c.i_pc >= self.depth))
         next_pc = Signal(17, name="next_issue_pc")     # the instruction that would issue next
-        m.d.comb += next_pc.eq(Mux(c.i_valid, c.i_pc, Mux(c.d_valid, c.d_pc, c.f_pc)))
+        m.d.comb += next_pc.eq(Mux(c.i_valid, c.i_pc, Mux(c.r_valid, c.r_pc, Mux(c.d_valid, c.d_pc, c.f_pc))))
         stop_noissue = Signal()
         m.d.comb += stop_noissue.eq(c.running & (c.abort_req | limit_hit | oor))
         issue = Signal(name="issue")
@@ -270,7 +295,7 @@ class Sequencer(wiring.Component):
                 with m.Else():
                     m.d.sync += c.pending.eq(c.pending_next)
                     with m.If(c.redirect):
-                        m.d.sync += [c.f_pc.eq(c.target), c.d_valid.eq(0), c.i_valid.eq(0)]
+                        self._redirect(m, c)
                     with m.Else():
                         self._advance(m, c)
             with m.Case(State.DRAIN):
@@ -281,7 +306,8 @@ class Sequencer(wiring.Component):
 
     def _start(self, m, c):
         """START: run from START_PC with empty pipeline and stacks."""
-        m.d.sync += [c.state.eq(State.RUN), c.f_pc.eq(self.start_pc), c.d_valid.eq(0), c.i_valid.eq(0),
+        m.d.sync += [c.state.eq(State.RUN), c.f_pc.eq(self.start_pc), c.d_valid.eq(0), c.r_valid.eq(0),
+                     c.i_valid.eq(0),
                      c.pending.eq(0), c.done.eq(0), c.halt_reason.eq(HaltReason.NONE),
                      c.halt_pc.eq(0), c.abort_req.eq(0)]
         for k in range(isa.LOOP_DEPTH):
@@ -292,7 +318,8 @@ class Sequencer(wiring.Component):
     @staticmethod
     def _halt(m, c):
         """Stop issuing: the halt reason and PC, then drain."""
-        m.d.sync += [c.state.eq(State.DRAIN), c.d_valid.eq(0), c.i_valid.eq(0), c.abort_req.eq(0)]
+        m.d.sync += [c.state.eq(State.DRAIN), c.d_valid.eq(0), c.r_valid.eq(0), c.i_valid.eq(0),
+                     c.abort_req.eq(0)]
         with m.If(c.abort_req):
             m.d.sync += [c.halt_reason.eq(HaltReason.ABORT), c.halt_pc.eq(c.next_pc)]
         with m.Elif(c.limit_hit):
@@ -316,12 +343,23 @@ class Sequencer(wiring.Component):
             m.d.sync += c.pending.eq(c.pending_next)
 
     @staticmethod
+    def _redirect(m, c):
+        """A taken BR/CALL/RET: kill F, D and R, fetch the target; a LOOP killed in R pops the
+        entry it pushed in D (the loop stack has not moved since: the push cycle's fetch saw only
+        that entry, and this cycle does not advance)."""
+        m.d.sync += [c.f_pc.eq(c.target), c.d_valid.eq(0), c.r_valid.eq(0), c.i_valid.eq(0)]
+        with m.If(c.r_valid & c.r_pushed):
+            _pop(m, c.lstack)
+
+    @staticmethod
     def _advance(m, c):
         """No redirect: the pipeline moves one stage and the loop stack follows the fetch."""
-        m.d.sync += [c.f_pc.eq(c.next_f), c.d_valid.eq(1), c.d_pc.eq(c.f_pc), c.d_li.eq(c.f_li),
-                     c.i_valid.eq(c.d_valid), c.i_pc.eq(c.d_pc), c.i_li.eq(c.d_li), c.i_word.eq(c.d_insn),
-                     c.i_lovf.eq(c.d_loop & c.l_full)]
         lstack, LD, hit, last, new = c.lstack, isa.LOOP_DEPTH, c.hit, c.last, c.new
+        m.d.sync += [c.f_pc.eq(c.next_f), c.d_valid.eq(1), c.d_pc.eq(c.f_pc), c.d_li.eq(c.f_li),
+                     c.r_valid.eq(c.d_valid), c.r_pc.eq(c.d_pc), c.r_li.eq(c.d_li), c.r_word.eq(c.d_insn),
+                     c.r_lovf.eq(c.d_loop & c.l_full), c.r_pushed.eq(c.push & ~(hit & last)),
+                     c.i_valid.eq(c.r_valid), c.i_pc.eq(c.r_pc), c.i_li.eq(c.r_li), c.i_word.eq(c.r_word),
+                     c.i_lovf.eq(c.r_lovf)]
         with m.If(c.push):
             with m.If(~(hit & last)):
                 m.d.sync += lstack[0].eq(new)
@@ -330,9 +368,7 @@ class Sequencer(wiring.Component):
                 for k in range(1, LD):
                     m.d.sync += lstack[k].eq(lstack[k - 1])
         with m.Elif(hit & last):
-            for k in range(LD - 1):
-                m.d.sync += lstack[k].eq(lstack[k + 1])
-            m.d.sync += lstack[LD - 1].valid.eq(0)
+            _pop(m, lstack)
         with m.Elif(hit):
             # no push in this cycle: the top is lstack[0]
             m.d.sync += [lstack[0].idx.eq(lstack[0].idx + 1),

@@ -14,11 +14,11 @@ from rtl import isa
 
 def _nest(depth, body, label="e"):
     """``depth`` nested loops (2 passes each) around ``body`` (lines), each end padded by nops so
-    that no sequencer operation is in the last three microinstructions of a body."""
+    that no sequencer operation is in the last ``isa.LOOP_TAIL`` microinstructions of a body."""
     head = [f"        loop 2, {label}{k}" for k in range(depth)]
     tail = []
     for k in reversed(range(depth)):
-        tail += ["        nop", "        nop", f"{label}{k}:    nop"]
+        tail += ["        nop"] * (isa.LOOP_TAIL - 1) + [f"{label}{k}:    nop"]
     return head + body + tail
 
 

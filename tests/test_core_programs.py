@@ -88,17 +88,32 @@ PROGRAMS = {
                 W(al_op=AluOp.ADDI, al_d=5, al_s=5, al_imm=1),
                 HALT],
     "loop_overflow": [W(sq_op=SeqOp.LOOP, sq_target=9, sq_count=2)] * 5 + [NOP] * 5 + [HALT],
-    "halt_in_loop": [W(sq_op=SeqOp.LOOP, sq_target=6, sq_count=4), W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
-                     W(al_op=AluOp.CMPI, al_s=1, al_imm=3), W(sq_op=SeqOp.BR, sq_cond=Cond.NZ, sq_target=4), HALT,
-                     NOP, NOP, HALT],
+    # (the branch stays out of the last isa.LOOP_TAIL instructions of the body; the halt need not)
+    "halt_in_loop": [W(sq_op=SeqOp.LOOP, sq_target=3 + isa.LOOP_TAIL, sq_count=4),
+                     W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
+                     W(al_op=AluOp.CMPI, al_s=1, al_imm=3), W(sq_op=SeqOp.BR, sq_cond=Cond.NZ, sq_target=4), HALT]
+                    + [NOP] * (isa.LOOP_TAIL - 1) + [HALT],
     # calls
     "call_ret": [W(sq_op=SeqOp.CALL, sq_target=4), W(al_op=AluOp.ADDI, al_d=2, al_s=2, al_imm=1),
                  W(sq_op=SeqOp.CALL, sq_target=4), HALT,
                  W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1), W(sq_op=SeqOp.RET)],
     "call_overflow": [W(sq_op=SeqOp.CALL, sq_target=0, al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1)],
     "ret_underflow": [W(al_op=AluOp.LDI, al_d=1, al_imm=7), W(sq_op=SeqOp.RET, al_op=AluOp.LDI, al_d=2, al_imm=9)],
-    "call_in_loop": [W(sq_op=SeqOp.LOOP, sq_target=4, sq_count=3), W(sq_op=SeqOp.CALL, sq_target=6), NOP, NOP, NOP,
-                     HALT, W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1), W(sq_op=SeqOp.RET)],
+    "call_in_loop": [W(sq_op=SeqOp.LOOP, sq_target=1 + isa.LOOP_TAIL, sq_count=3),
+                     W(sq_op=SeqOp.CALL, sq_target=3 + isa.LOOP_TAIL)] + [NOP] * isa.LOOP_TAIL
+                    + [HALT, W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1), W(sq_op=SeqOp.RET)],
+    # a LOOP fetched behind a taken branch or call is killed: the entry it pushed in D is dropped
+    # (ldli sees li = 0, no loop active); behind a branch not taken it runs
+    "loop_after_branch": [W(sq_op=SeqOp.BR, sq_target=3), W(sq_op=SeqOp.LOOP, sq_target=2, sq_count=3), NOP,
+                          W(al_op=AluOp.LDLI, al_d=1), W(sq_op=SeqOp.CALL, sq_target=8),
+                          W(sq_op=SeqOp.LOOP, sq_target=6, sq_count=2), W(al_op=AluOp.LDLI, al_d=2), HALT,
+                          W(al_op=AluOp.LDLI, al_d=3), W(sq_op=SeqOp.RET),
+                          W(sq_op=SeqOp.LOOP, sq_target=11, sq_count=5), W(al_op=AluOp.ADDI, al_d=4, al_s=4, al_imm=1),
+                          W(al_op=AluOp.LDLI, al_d=5), HALT],
+    "loop_after_branch_not_taken": [W(al_op=AluOp.LDI, al_d=1, al_imm=1), W(sq_op=SeqOp.BR, sq_cond=Cond.Z, sq_target=6),
+                                    W(sq_op=SeqOp.LOOP, sq_target=3, sq_count=4),
+                                    W(al_op=AluOp.ADDI, al_d=2, al_s=2, al_imm=1, **st(0, 8, mode=AddrMode.INDEXED)),
+                                    W(al_op=AluOp.LDLI, al_d=3), HALT, HALT],
     # branches on every condition, taken and not taken
     "branches": [W(al_op=AluOp.LDI, al_d=1, al_imm=0), W(sq_op=SeqOp.BR, sq_cond=Cond.Z, sq_target=3),
                  W(al_op=AluOp.ADDI, al_d=7, al_s=7, al_imm=100),

@@ -142,8 +142,9 @@ def test_norm3():
     res = iss.run(dmem=dmem)
     expect = [np.sqrt(F32(F32(F32(a * a) + F32(b * b)) + F32(c * c)), dtype=F32) for a, b, c in v]
     assert bits(get(img, res, "norms")) == bits(expect)
-    # subroutine: 3 loads, products, two adds, sqrt, store + ret; called 4 times from a loop
+    # subroutine: 3 loads, products, two adds, sqrt, store + ret; called 4 times from a loop whose
+    # body ends in the isa.LOOP_TAIL plain instructions the loop-end rule asks for
     sub = 1 + L["load"] + L["fmul"] + 2 * L["fadd"] + L["fdiv"] + 1
-    per_call = 1 + BP + sub + BP + 3
+    per_call = 1 + BP + sub + BP + isa.LOOP_TAIL
     assert res.cycles == FILL + 4 + 4 * per_call + 1
     assert bits(get(img, iss.run(), "norms"))[:3] == bits([5.0, 3.0, 7.0])

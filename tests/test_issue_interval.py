@@ -88,7 +88,7 @@ def test_checker_follows_the_interval_around_a_loop(folded):
 
 def test_iss_refuses_a_too_early_issue_and_agrees_when_spaced(monkeypatch, folded):
     early = assemble_text(program(folded - 1), "p.uasm", check=False)
-    with pytest.raises(IssueFault, match="cordic issued at pc=4 in cycle 6, 1 cycle"):
+    with pytest.raises(IssueFault, match=f"cordic issued at pc=4 in cycle {isa.PIPELINE_FILL + 4}, 1 cycle"):
         ISS(early).run()
     spaced = assemble_text(program(folded), "p.uasm")
     got = ISS(spaced).run()
