@@ -214,7 +214,8 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
         for b in range(max(s, end - isa.LOOP_TAIL + 1), end + 1):
             if eff[b].seq != SeqOp.NEXT:
                 report(b, "sq_op", "error",
-                       f"no sequencer operation is allowed in the last {isa.LOOP_TAIL} microinstructions of a loop body "
+                       f"no sequencer operation is allowed in the last {isa.LOOP_TAIL} microinstructions of a "
+                       f"loop body "
                        f"(the loop at {_loc(infos, la)} ends at {_loc(infos, end)})")
         depth = sum(1 for _, s2, e2 in loops if s2 <= s and end <= e2)
         if depth > isa.LOOP_DEPTH:

@@ -98,8 +98,8 @@ READ_PORTS = ("a_s1", "a_s2", "m_s1", "m_s2", "x_s1", "x_s2", "mem_r")
 # floating-point bus), "dec" (a number, address or register index), an ISA enum (shown by member
 # name) or None (bits, in hex).
 SEQ_PROBES = ("fetch_pc", "d_pc", "r_pc", "i_pc", "issue", "busy", "done", "cycles", "halt_reason", "halt_pc")
-_SEQ_KINDS = {"fetch_pc": "dec", "d_pc": "dec", "r_pc": "dec", "i_pc": "dec", "cycles": "dec", "halt_reason": isa.HaltReason,
-              "halt_pc": "dec"}
+_SEQ_KINDS = {"fetch_pc": "dec", "d_pc": "dec", "r_pc": "dec", "i_pc": "dec", "cycles": "dec",
+              "halt_reason": isa.HaltReason, "halt_pc": "dec"}
 _UNIT_PROBES = {"fcmp": ("o_fcc",), "cordic": ("o_result2",)}
 SLOT_NAMES = {"add": "add slot", "mul": "multiply slot", "xfn": "divide/sqrt/CORDIC slot", "mem": "memory slot",
               "alu": "address-ALU slot", "seq": "sequencer slot"}
