@@ -84,10 +84,10 @@ def operand_path(regfile_cls, width):
     return OperandPath()
 
 
-def run(which, rev, fmt, freq, pnr):
+def run(which, rev, fmt, freq, pnr, tag=""):
     width = isa.FORMATS[fmt].width
     cls = regfile_class(which, rev)
-    target = f"operand-path-{which}"
+    target = f"operand-path-{which}{tag}"
     saved = synth.build_target
     synth.build_target = lambda t, f, latency=None: operand_path(cls, width)
     try:
@@ -105,8 +105,9 @@ def main(argv=None):
     ap.add_argument("--freq", type=float, default=100.0)
     ap.add_argument("--no-pnr", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--tag", default="", help="suffix of the build folder and target name")
     a = ap.parse_args(argv)
-    results = [run(w, a.rev, a.format, a.freq, not a.no_pnr)
+    results = [run(w, a.rev, a.format, a.freq, not a.no_pnr, a.tag)
                for w in (("old", "new") if a.which == "both" else (a.which,))]
     if a.json:
         print(json.dumps([r.as_dict() for r in results], indent=1))
