@@ -34,8 +34,7 @@ registers and the LVT:
 * D: the LVT is read at the word's address, with a bypass of the D cycle's writes (the port that
   writes the register now is its live port from the next cycle on); the live code and the address
   are registered.  The address register is replicated per write port (one copy per bank group,
-  kept apart by distinct reset values, since yosys merges identical flip-flops despite ``keep``):
-  each copy drives one write port's banks.
+  ``keep`` so that the synthesiser does not merge them): each copy drives one write port's banks.
 * R: each bank is read asynchronously at the registered address, the registered live code selects
   the bank, then the write-through takes the R cycle's write to the same register, if any.
 
@@ -116,15 +115,12 @@ class RegFile(wiring.Component):
         return codes
 
     def _address_registers(self, m, addrs):
-        """Per read port and write port, a copy of the registered read address (R stage).  The
-        copies differ in their reset value (``p``; never observed: nothing issues in the cycle after
-        reset, and the debug read registers its address when the host reads): yosys' opt_merge
-        would merge identical flip-flops despite ``keep`` on their wires."""
+        """Per read port and write port, a copy of the registered read address (R stage)."""
         out = []
         for k, addr in enumerate(addrs):
             copies = []
             for p in range(self.n_write):
-                r = Signal.like(addr, name=f"rd{k}_addr_r{p}", init=p, attrs={"keep": 1})
+                r = Signal.like(addr, name=f"rd{k}_addr_r{p}", attrs={"keep": 1})
                 m.d.sync += r.eq(addr)
                 copies.append(r)
             out.append(copies)
