@@ -34,7 +34,9 @@ registers and the LVT:
 * D: the LVT is read at the word's address, with a bypass of the D cycle's writes (the port that
   writes the register now is its live port from the next cycle on); the live code and the address
   are registered.  The address register is replicated per write port (one copy per bank group,
-  ``keep`` so that the synthesiser does not merge them): each copy drives one write port's banks.
+  each driving one write port's banks), with ``keep`` on the copies; yosys' opt_merge still
+  merges identical flip-flops into one (measured, ``docs/fpga.md``), so in the ECP5 flow today one
+  register per address bit drives all six bank groups.
 * R: each bank is read asynchronously at the registered address, the registered live code selects
   the bank, then the write-through takes the R cycle's write to the same register, if any.
 
