@@ -13,7 +13,7 @@ from rtl.fpu import engines
 from rtl.fpu.add import FPAdd
 from rtl.fpu.common import Pipeline
 from rtl.fpu.convert import FPConvert
-from rtl.fpu.divsqrt import ROUND_CUTS, FPDivSqrt, round_cuts_for, steps_for
+from rtl.fpu.divsqrt import ROUND_CUTS, FPDivSqrt, cuts_for, round_cuts_for, steps_for
 from rtl.fpu.mul import FPMul
 from tests.test_fpu_units import _check_output, _expected, _ops, simulate_any
 
@@ -83,15 +83,19 @@ def test_unit_rejects_latency_below_two(monkeypatch, cls):
         cls("binary32")
 
 
-@pytest.mark.parametrize("fmt,lat", [("binary32", 13), ("binary32", 18), ("binary64", 20), ("binary64", 33)])
+@pytest.mark.parametrize("fmt,lat", [("binary32", 13), ("binary32", 18), ("binary32", 20), ("binary64", 20),
+                                     ("binary64", 33), ("binary64", 35)])
 def test_divsqrt_places_round_registers_from_latency(monkeypatch, fmt, lat):
-    """Cycles the latency leaves after the recurrence become registers inside the rounding."""
+    """Cycles the latency leaves after the recurrence become registers inside the rounding, and
+    one beyond the rounding's cut points the issue cycle's register between the leading-zero
+    counts and the normalising shifts (cut ``lz``)."""
     spec = isa.UNITS["fdiv"]
     monkeypatch.setitem(isa.UNITS, "fdiv", dataclasses.replace(
         spec, latency={**spec.latency, fmt: lat}, interval={**spec.interval, fmt: lat}))
     dut = FPDivSqrt(fmt)
     assert dut.steps == steps_for(fmt, lat)
     assert dut.round_cuts == round_cuts_for(fmt, lat) == min(len(ROUND_CUTS), lat - 3 - dut.cycles) > 0
+    assert dut.lz_cut == (lat - 3 - dut.cycles > len(ROUND_CUTS)) == ("lz" in cuts_for(fmt, lat))
     entries = _ops("divsqrt", fmt)
     issue = [1 + k * lat for k in range(len(entries))]
     schedule = {c: (engines.FUNCTIONS[e[0]].op, *e[1:]) for c, e in zip(issue, entries)}

@@ -25,13 +25,13 @@ def deepest(name, fmt):
     adds delay registers); None for the units without cut points."""
     from .add import FPAdd
     from .convert import FPConvert
-    from .divsqrt import DIGITS, ROUND_CUTS
+    from .divsqrt import CUTS, DIGITS
     from .mul import FPMul
     cuts = {"fadd": FPAdd.CUTS, "fmul": FPMul.CUTS, "fcvt": FPConvert.CUTS}
     if name in cuts:
         return 2 + len(cuts[name])
-    if name == "fdiv":       # one radix-4 digit per cycle, every rounding cut
-        return 3 + DIGITS[fmt] + len(ROUND_CUTS)
+    if name == "fdiv":       # one radix-4 digit per cycle, every cut (the rounding's and lz)
+        return 3 + DIGITS[fmt] + len(CUTS)
     return None
 
 BEGIN = "<!-- latency-table -->"
