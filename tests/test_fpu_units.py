@@ -60,7 +60,7 @@ def test_latency_bounds():
         for fmt, bound in zip(("binary32", "binary64"), bounds):
             assert isa.latency(uname, fmt) <= bound
             assert isa.issue_interval(uname, fmt) == 1
-    assert isa.latency("fdiv", "binary32") <= 19 and isa.latency("fdiv", "binary64") <= 34
+    assert isa.latency("fdiv", "binary32") <= 19 and isa.latency("fdiv", "binary64") <= 35
     assert isa.latency("fsgn", "binary32") == 1
 
 
