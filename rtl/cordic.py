@@ -6,7 +6,8 @@ and flags are described there and in ``docs/cordic.md``).  Pipeline (one registe
 ====  =========================================================================================
 A     unpack and classify both operands, IEEE/C99 special results, 2/pi window offset
 B     2/pi window (a shifted constant), normalise atan2 operands (subnormals)
-C     significand x window (two partial products); atan2 exponent difference and tiny test
+C     significand x window (partial products of at most PP_BITS window bits: 4 in binary32, 7 in
+      binary64); atan2 exponent difference and tiny test
 D     sum of the partial products = |x| 2/pi mod 4; align atan2 operands
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
 F     normalise t; choose the datapath mode and x0, y0, z0
@@ -35,6 +36,9 @@ from rtl import isa
 __all__ = ["Cordic", "IPC"]
 
 IPC = 2   # CORDIC iterations per pipeline stage
+# window bits per partial product of stage C: a 24 x 26 product (4 MULT18X18D and their adders)
+# meets 110 MHz on an LFE5U-85F-8 alone, a 24 x 52 one 87 MHz (docs/fpga.md, CORDIC)
+PP_BITS = 27
 ESC = signed(16)   # the exponents inside the unit
 # the operation's metadata that rides along every stage
 _KEEP = ("valid", "is_at", "is_cos", "is_sc2", "ftz", "special", "sp_r1", "sp_r2", "sp_f1", "sa", "sx")
@@ -269,11 +273,17 @@ class Cordic(wiring.Component):
         return self._stage(dict(self._keep(s), M=s["M"], win=win, ey=ey, my=my, ex=ex, mx=mx))
 
     # ---- C: partial products of the reduction; atan2 exponent difference ----------------------
+    def _window_parts(self):
+        """(low bit, high bit) of each slice of the 2/pi window that stage C multiplies by the
+        significand: the fewest slices of at most :data:`PP_BITS` bits, of equal size."""
+        lw = self.P.Lw
+        n = -(-lw // PP_BITS)
+        size = -(-lw // n)
+        return [(lo, min(lo + size, lw)) for lo in range(0, lw, size)]
+
     def _stage_c(self, m, s):
         P, W = self.P, self.P.W
-        h = P.Lw // 2
-        p_lo = s["M"] * s["win"][:h]
-        p_hi = s["M"] * s["win"][h:]
+        pps = {f"pp{k}": s["M"] * s["win"][lo:hi] for k, (lo, hi) in enumerate(self._window_parts())}
         d = Signal(ESC, name="d")
         m.d.comb += d.eq(s["ey"] - s["ex"])
         tiny_at = ~s["sx"] & (d <= -(P.T + 1))
@@ -286,15 +296,15 @@ class Cordic(wiring.Component):
 
         shx = clamp_sh(emax - s["ex"])
         shy = clamp_sh(emax - s["ey"])
-        return self._stage(dict(self._keep(s), p_lo=p_lo, p_hi=p_hi, d=d, tiny_at=tiny_at, shx=shx, shy=shy,
+        return self._stage(dict(self._keep(s), **pps, d=d, tiny_at=tiny_at, shx=shx, shy=shy,
                                 mx=s["mx"], my=s["my"]))
 
     # ---- D: reduction sum |x| 2/pi mod 4; align atan2 operands --------------------------------
     def _stage_d(self, m, s):
         P, W, p = self.P, self.P.W, self.fmt.precision
-        h = P.Lw // 2
         X = Signal(P.Ft + 2, name="X")
-        m.d.comb += X.eq(((s["p_hi"] << h) + s["p_lo"]) >> (p + P.g))
+        total = sum(s[f"pp{k}"] << lo for k, (lo, _hi) in enumerate(self._window_parts()))
+        m.d.comb += X.eq(total >> (p + P.g))
         sh_in = P.F - p + 1
         ax0 = Signal(W, name="ax0")
         ay0 = Signal(W, name="ay0")
@@ -395,7 +405,10 @@ class Cordic(wiring.Component):
             m.d.comb += lz.eq(W - bl)
             e = Signal(ESC, name=f"{tag}_e")
             m.d.comb += e.eq(esc + bl - 1)
-            post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_e": e, f"{tag}_s": sg,
+            # emin - e, beside e (one adder after the bit length), for P2's subnormal shift
+            dn = Signal(ESC, name=f"{tag}_dn")
+            m.d.comb += dn.eq((self.P.emin + 1 - esc) - bl)
+            post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_e": e, f"{tag}_dn": dn, f"{tag}_s": sg,
                          f"{tag}_z": mag == 0})
         return self._stage(dict(keep, **post))
 
@@ -412,12 +425,12 @@ class Cordic(wiring.Component):
             tiny = (e < P.emin) & ~((e == P.emin - 1) & (m_ext[1:] == (1 << p) - 1) & m_ext[0])
             sub = e < P.emin
             dsv = Signal(range(p + 3), name=f"{tag}_ds")
-            diff = P.emin - e
+            diff = s[f"{tag}_dn"]             # emin - e, from P1
             m.d.comb += dsv.eq(Mux(sub, Mux(diff > p + 2, p + 2, diff), 0))
             m2 = Signal(p + 1, name=f"{tag}_m2")
             m.d.comb += m2.eq(m_ext >> dsv)
-            lost = Signal(p + 1, name=f"{tag}_lost")
-            m.d.comb += lost.eq(m_ext & ((Const(1, p + 4) << dsv) - 1))
+            lost = Signal(p + 1, name=f"{tag}_lost")    # the bits below the shift: a thermometer mask
+            m.d.comb += lost.eq(m_ext & Cat(*(dsv > i for i in range(p + 1))))
             post.update({f"{tag}_m": m2, f"{tag}_st": sticky | (lost != 0), f"{tag}_sub": sub,
                          f"{tag}_tiny": tiny, f"{tag}_e": e, f"{tag}_s": s[f"{tag}_s"],
                          f"{tag}_z": s[f"{tag}_z"]})
