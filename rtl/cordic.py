@@ -6,7 +6,7 @@ and flags are described there and in ``docs/cordic.md``).  Pipeline (one registe
 ====  =========================================================================================
 A     unpack and classify both operands, IEEE/C99 special results, 2/pi window offset
 B     2/pi window (a shifted constant), normalise atan2 operands (subnormals)
-C     significand x window (partial products of at most PP_BITS window bits: 4 in binary32, 7 in
+C     significand x window (partial products of at most PP_BITS window bits: 6 in binary32, 11 in
       binary64); atan2 exponent difference and tiny test
 D     sum of the partial products = |x| 2/pi mod 4; align atan2 operands
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
@@ -36,9 +36,9 @@ from rtl import isa
 __all__ = ["Cordic", "IPC"]
 
 IPC = 2   # CORDIC iterations per pipeline stage
-# window bits per partial product of stage C: a 24 x 26 product (4 MULT18X18D and their adders)
-# meets 110 MHz on an LFE5U-85F-8 alone, a 24 x 52 one 87 MHz (docs/fpga.md, CORDIC)
-PP_BITS = 27
+# window bits per partial product of stage C, one MULT18X18D wide: alone on an LFE5U-85F-8 a
+# 24 x 18 product meets 141 MHz, 24 x 26 111 MHz, 24 x 52 87 MHz (docs/fpga.md, CORDIC)
+PP_BITS = 18
 ESC = signed(16)   # the exponents inside the unit
 # the operation's metadata that rides along every stage
 _KEEP = ("valid", "is_at", "is_cos", "is_sc2", "ftz", "special", "sp_r1", "sp_r2", "sp_f1", "sa", "sx")
