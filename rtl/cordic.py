@@ -431,29 +431,42 @@ class Cordic(wiring.Component):
             m.d.comb += m2.eq(m_ext >> dsv)
             lost = Signal(p + 1, name=f"{tag}_lost")    # the bits below the shift: a thermometer mask
             m.d.comb += lost.eq(m_ext & Cat(*(dsv > i for i in range(p + 1))))
+            fields, zeros = self._exponent_fields(m, e, tag)
             post.update({f"{tag}_m": m2, f"{tag}_st": sticky | (lost != 0), f"{tag}_sub": sub,
-                         f"{tag}_tiny": tiny, f"{tag}_e": e, f"{tag}_s": s[f"{tag}_s"],
+                         f"{tag}_tiny": tiny, f"{tag}_ef": fields, f"{tag}_efz": zeros, f"{tag}_s": s[f"{tag}_s"],
                          f"{tag}_z": s[f"{tag}_z"]})
         return self._stage(dict(self._keep(s), **post))
+
+    def _exponent_fields(self, m, e, tag):
+        """The packed result's exponent field for each carry k = 0..3 the rounded significand
+        (p+1 bits) brings above its fraction: (e + bias - 1 + k) mod 2**exp_bits, and which of
+        them are zero, so that P3 selects one instead of adding after the rounding."""
+        fmt = self.fmt
+        fields = [Signal(fmt.exp_bits, name=f"{tag}_ef{k}") for k in range(4)]
+        m.d.comb += [f.eq(e + (fmt.bias - 1 + k)) for k, f in enumerate(fields)]
+        return Cat(*fields), Cat(*(f == 0 for f in fields))
 
     # ---- P3: round to nearest even, pack, flush (fast mode), special-case override -------------
     def _round_pack(self, m, s, tag):
         fmt, NX, UF = self.fmt, g.NX, g.UF
-        w, fb, p = fmt.width, fmt.frac_bits, fmt.precision
+        w, fb, p, eb = fmt.width, fmt.frac_bits, fmt.precision, fmt.exp_bits
         m2 = s[f"{tag}_m"]
         mant = m2[1:]
         up = m2[0] & (s[f"{tag}_st"] | mant[0])
         mr = Signal(p + 1, name=f"{tag}_mr")
         m.d.comb += mr.eq(mant + up)
-        bits = Signal(w, name=f"{tag}_bits")
+        carry = mr[fb:]                   # what the significand adds to the exponent field
+        field = Array(s[f"{tag}_ef"][eb * k:eb * (k + 1)] for k in range(4))[carry]
+        bits = Signal(w - 1, name=f"{tag}_bits")       # the packed magnitude
+        efield_zero = Signal(name=f"{tag}_ez")
         with m.If(s[f"{tag}_sub"]):
-            m.d.comb += bits.eq(mr)
+            m.d.comb += [bits.eq(mr), efield_zero.eq(carry == 0)]
         with m.Else():
-            m.d.comb += bits.eq(((s[f"{tag}_e"] + (fmt.bias - 1)) << fb) + mr)
+            m.d.comb += [bits.eq(Cat(mr[:fb], field)), efield_zero.eq(s[f"{tag}_efz"].bit_select(carry, 1))]
         sbit = Cat(Const(0, w - 1), s[f"{tag}_s"])
         out = Signal(w, name=f"{tag}_out")
         fl = Signal(5, name=f"{tag}_fl")
-        flush = s[f"{tag}_z"] | (s["ftz"] & (bits[fb:w - 1] == 0))
+        flush = s[f"{tag}_z"] | (s["ftz"] & efield_zero)
         with m.If(flush):
             m.d.comb += [out.eq(sbit), fl.eq(NX | UF)]
         with m.Else():

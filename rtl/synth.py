@@ -413,12 +413,14 @@ def lut_cells(cells):
 
 def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed=8, freq=100.0,
         build_dir=None, seed=1, nice=True, synth_options="", latency=None, interval=None,
-        hierarchy=False, pnr=True, pnr_options=""):
+        hierarchy=False, pnr=True, pnr_options="", component=None):
     """Synthesise, place and route ``target`` (at ``latency`` and issue ``interval``, default
     rtl/isa.py's; for the core, ``interval`` is its CORDIC's); return a :class:`Result`.
     ``hierarchy`` keeps the module hierarchy (``synth_ecp5 -noflatten``) and reports the cells per
     submodule; ``pnr=False`` stops after yosys (no Fmax); ``pnr_options`` are extra nextpnr
-    options (e.g. ``--router router2``)."""
+    options (e.g. ``--router router2``).  ``component`` builds that Amaranth component in the
+    wrapper instead of ``target``'s (a timing probe of part of a unit, ``benchmarks/synth_probe.py``;
+    ``target`` then only names it)."""
     from amaranth.back import verilog
     if fmt not in isa.FORMATS:
         raise FlowError(f"unknown format {fmt!r} (choose from {', '.join(isa.FORMATS)})")
@@ -438,7 +440,7 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     dut = target.replace("-", "_")
     folded = interval if target == "core" else None          # the core's CORDIC at interval R
     with with_latency(target, fmt, latency, None if folded else interval), with_latency("cordic", fmt, None, folded):
-        top = wrap(build_target(target, fmt, latency), dut)
+        top = wrap(component if component is not None else build_target(target, fmt, latency), dut)
         chain = top.chain_width
         vtext = verilog.convert(top, name="top", emit_src=False)
     (build / "top.v").write_text(vtext)

@@ -1,0 +1,85 @@
+"""Timing probes: place and route part of a unit in minutes where the whole unit takes an hour.
+
+    python -m benchmarks.synth_probe cordic [--format binary32|binary64] [--groups G]
+    python -m benchmarks.synth_probe product A B
+
+``cordic``: the CORDIC of ``rtl/cordic.py`` as built, every stage (A-F, P1-P3) in place, but with
+G iteration groups (IPC iterations each) instead of all of them (22 binary32, 44 binary64): its
+non-iteration paths and one group's, in a design a fifth of the size.  Its results are not the
+CORDIC's function (the iterations stop early); it exists only for the timing report.
+``product``: an A x B bit unsigned product between registers (stage C's partial products).
+Both run ``rtl.synth.run`` (LFE5U-85F-8, CABGA381, 100 MHz, seed 1, build folder
+``sim_out/synth/probe-...``) and print its JSON result.  Bad arguments: one line, exit status 2.
+"""
+
+import argparse
+import copy
+import json
+import sys
+
+from rtl import synth
+
+
+def cordic_groups(fmt, groups):
+    """rtl.cordic.Cordic(fmt) with ``groups`` iteration groups (and the latency that follows)."""
+    from rtl.cordic import IPC, Cordic
+    c = Cordic(fmt)
+    full = c.P.N // IPC
+    if not 1 <= groups <= full:
+        c._MustUse__silence = True
+        raise ValueError(f"--groups must be from 1 to {full} for {fmt}, not {groups}")
+    c.P = copy.copy(c.P)
+    c.P.N = IPC * groups
+    c.core_regs = 6 + groups + 2
+    c.stages = groups
+    c.latency = c.core_regs + 1 + c.split_p1
+    return c
+
+
+def product(a_bits, b_bits):
+    from amaranth.hdl import Module, Signal
+    from amaranth.lib import wiring
+    from amaranth.lib.wiring import In, Out
+
+    class Product(wiring.Component):
+        def __init__(self):
+            super().__init__({"i_a": In(a_bits), "i_b": In(b_bits), "o": Out(a_bits + b_bits)})
+
+        def elaborate(self, platform):
+            m = Module()
+            a, b = Signal(a_bits), Signal(b_bits)
+            m.d.sync += [a.eq(self.i_a), b.eq(self.i_b), self.o.eq(a * b)]
+            return m
+
+    return Product()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.synth_probe", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    c = sub.add_parser("cordic")
+    c.add_argument("--format", default="binary32", choices=("binary32", "binary64"))
+    c.add_argument("--groups", type=int, default=1)
+    pr = sub.add_parser("product")
+    pr.add_argument("a", type=int)
+    pr.add_argument("b", type=int)
+    args = ap.parse_args(argv)
+    try:
+        if args.what == "cordic":
+            dut, fmt, name = cordic_groups(args.format, args.groups), args.format, f"cordic{args.groups}"
+        else:
+            if not (1 <= args.a <= 128 and 1 <= args.b <= 256):
+                raise ValueError("product widths must be 1..128 and 1..256 bits")
+            dut, fmt, name = product(args.a, args.b), "binary32", f"product{args.a}x{args.b}"
+        r = synth.run("cordic" if args.what == "cordic" else "fsgn", fmt, component=dut,
+                      build_dir=f"sim_out/synth/probe-{name}-{fmt}")
+    except (ValueError, synth.FlowError) as exc:
+        print(f"synth_probe: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"probe": name, "fmt": fmt, "cells": r.cells, "lut_cells": r.lut_cells, "fmax": r.fmax,
+                      "path": r.path, "seconds": r.seconds}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
