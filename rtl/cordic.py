@@ -325,8 +325,13 @@ class Cordic(wiring.Component):
         q = Signal(2, name="q")
         m.d.comb += [tmag.eq(Mux(neg_t, (1 << Ft) - L, L)), q.eq(Mux(neg_t, qi + 1, qi))]
         tiny_r = tmag < (1 << (Ft - P.T - 1))
+        # the shift is used only when tiny_r (F), where |t| has Ft-T-1 bits: their bit length, of
+        # the low bits' own (shorter) negation, keeps the count off the full-width negation
+        lw = Ft - P.T - 1
+        tlow = Signal(lw, name="tlow")
+        m.d.comb += tlow.eq(Mux(neg_t, -L[:lw], L[:lw]))
         tsh = Signal(range(Ft + 2), name="tsh")
-        m.d.comb += tsh.eq(Ft + 1 - _bitlen(m, tmag))
+        m.d.comb += tsh.eq(Ft + 1 - _bitlen(m, tlow))
         return self._stage(dict(self._keep(s), q=q, neg_t=neg_t, tmag=tmag, tiny_r=tiny_r, tsh=tsh, d=s["d"],
                                 tiny_at=s["tiny_at"], ax0=s["ax0"], ay0=s["ay0"]))
 
