@@ -246,3 +246,27 @@ def test_data_memory_maps_to_block_ram_only_with_the_collision_marks(tmp_path, m
     lines = synth.memory_lines((tmp_path / "yosys.log").read_text())
     expected = "mapping memory dm.lane0 via $__DP16KD_" if mark_collisions else "using FF mapping for memory dm.lane0"
     assert lines == [expected]
+
+
+def test_cordic_probe_keeps_every_stage_with_fewer_groups():
+    """benchmarks/synth_probe.py's CORDIC: G iteration groups, the latency of its registers, and
+    the stage registers (p<k>_...) of A-F, P1 (split), P2, P3 as in the full unit."""
+    from amaranth.back import rtlil
+
+    from benchmarks.synth_probe import cordic_groups
+    from rtl.cordic import Cordic
+    full = Cordic("binary32")
+    full._MustUse__silence = True
+    probe = cordic_groups("binary32", 1)
+    assert probe.stages == 1 and probe.latency == full.latency - (full.stages - 1)
+    text = rtlil.convert(probe, ports=[probe.i_a, probe.o_result])
+    assert f"p{probe.latency - 1}_r1_s" in text and "p3_pp5" in text   # P3's input register, C's 6th product
+
+
+@pytest.mark.parametrize("argv,said", [(["cordic", "--groups", "0"], "--groups must be from 1 to 22"),
+                                       (["product", "0", "18"], "product widths")])
+def test_probe_misuse_is_one_line_and_status_2(argv, said, capsys):
+    from benchmarks.synth_probe import main
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert said in err and err.count("\n") == 1
