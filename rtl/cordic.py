@@ -55,6 +55,28 @@ def _bitlen(m, v, name="bl"):
     return out
 
 
+def _sra(v, k):
+    """``v >> k`` (arithmetic) for a constant ``k``, written as a logical shift and a mask of sign
+    bits: the same wires after synthesis, and a shift and a select in Verilator (Amaranth writes a
+    signed shift as a concatenation of sign-bit copies, which Verilator evaluates bit by bit)."""
+    w = len(v)
+    if k == 0:
+        return v
+    if k >= w:
+        return Mux(v[w - 1], Const(-1, signed(w)), Const(0, signed(w)))
+    top = ((1 << k) - 1) << (w - k)
+    return ((v.as_unsigned() >> k) | Mux(v[w - 1], top, 0)).as_signed()
+
+
+def _addsub(a, b, sub, w):
+    """``a - b`` if ``sub`` else ``a + b``, in ``w`` bits: one adder with the subtrahend's bits
+    inverted by ``sub`` and ``sub`` as the carry in (rather than a sum, a difference and a
+    multiplexer)."""
+    ones = (1 << w) - 1
+    flip = Mux(sub, ones, 0)
+    return (a.as_unsigned() + (b.as_unsigned() ^ flip) + sub)[:w].as_signed()
+
+
 class Cordic(wiring.Component):
     def __init__(self, fmt=isa.BINARY32):
         if isinstance(fmt, str):
@@ -97,7 +119,8 @@ class Cordic(wiring.Component):
     def _group(self, m, x, y, z, md, groups, sel):
         """IPC CORDIC iterations on (x, y, z) in mode ``md``: those of iteration group
         ``groups[sel]`` (``sel`` picks one of the groups a folded stage runs, a shift by a
-        multiplexed constant)."""
+        multiplexed constant).  Each of x, y, z takes one adder that adds or subtracts
+        (``_addsub``), and the shifts are arithmetic (``_sra``)."""
         P, W = self.P, self.P.W
         vec, circ = md[0], ~md[1]
 
@@ -106,16 +129,15 @@ class Cordic(wiring.Component):
 
         for i in range(IPC):
             ks = [g0 * IPC + i for g0 in groups]
-            neg = Mux(vec, ~y[W - 1], z[W - 1])
-            xs = pick([x >> k for k in ks])
-            ys = Mux(circ, pick([y >> k for k in ks]), 0)
+            neg = Signal(name=f"cd{self._ngroup}_neg")
+            self._ngroup += 1
+            m.d.comb += neg.eq(Mux(vec, ~y[W - 1], z[W - 1]))
+            xs = pick([_sra(x, k) for k in ks])
+            ys = Mux(circ, pick([_sra(y, k) for k in ks]), 0)
             ang = Mux(md[1], pick([Const(P.ATAN_L[k], signed(W)) for k in ks]),
                       Mux(md[0], pick([Const(P.ATAN_R[k], signed(W)) for k in ks]),
                           pick([Const(P.ATAN_Q[k], signed(W)) for k in ks])))
-            nx = Mux(neg, x + ys, x - ys)[:W].as_signed()
-            ny = Mux(neg, y - xs, y + xs)[:W].as_signed()
-            nz = Mux(neg, z + ang, z - ang)[:W].as_signed()
-            x, y, z = nx, ny, nz
+            x, y, z = _addsub(x, ys, ~neg, W), _addsub(y, xs, neg, W), _addsub(z, ang, ~neg, W)
         return x, y, z
 
     def _iterations(self, m, s, meta, stage):
@@ -153,11 +175,13 @@ class Cordic(wiring.Component):
 
     # ---- pipeline helpers ----------------------------------------------------------------------
     def _stage(self, d):
-        """Register every entry of the dict d (one pipeline register, ``p<k>_<name>``)."""
+        """Register every entry of the dict d (one pipeline register, ``p<k>_<name>``).  Only
+        ``valid`` is reset: the data registers need no reset (nothing reads them without
+        ``valid``), which spares their reset logic in the FPGA and in the Verilator model."""
         self._nreg += 1
         out = {}
         for k, v in d.items():
-            s = Signal(v.shape(), name=f"p{self._nreg}_{k}")
+            s = Signal(v.shape(), name=f"p{self._nreg}_{k}", reset_less=k != "valid")
             self._m.d.sync += s.eq(v)
             out[k] = s
         return out
@@ -457,7 +481,7 @@ class Cordic(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        self._m, self._nreg = m, 0
+        self._m, self._nreg, self._ngroup = m, 0, 0
         s = self._stage_a(m)
         for block in (self._stage_b, self._stage_c, self._stage_d, self._stage_e):
             s = block(m, s)
