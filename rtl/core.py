@@ -161,7 +161,8 @@ class RAP(wiring.Component):
         m.submodules.ucode = self.ucode = MicrocodeMemory(self.ucode_depth)
         m.submodules.dmem = self.dmem = DataMemory(self.fmt.width, self.dmem_depth)
         m.submodules.alu = self.alu = AddressALU()
-        m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS))
+        m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS),
+                                                  banks=isa.REGFILE_BANKS[self.fmt.name])
         self.wport = {name: k for k, name in enumerate(WRITE_PORTS)}
         self.fcc = Signal(name="fcc_q")
         self.csr = self._csr_registers()

@@ -22,7 +22,7 @@ __all__ = [
     "AOp", "MOp", "XOp", "MemOp", "AddrMode", "AluOp", "SeqOp", "Cond",
     "Field", "FIELDS", "WORD_BITS", "HEX_DIGITS", "OpInfo", "OPS", "MNEMONICS",
     "WritePort", "WRITE_PRIORITY", "PORT_A_UNITS", "Unit", "UNITS", "latency", "issue_interval", "issue_rules",
-    "CORDIC_INTERVAL",
+    "CORDIC_INTERVAL", "REGFILE_BANK_KINDS", "REGFILE_BANKS",
     "NUM_FREGS", "NUM_AREGS", "CALL_DEPTH", "LOOP_DEPTH", "PRE_ISSUE_STAGES", "BRANCH_PENALTY", "PIPELINE_FILL",
     "LOOP_TAIL",
     "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "CSRField", "CSRInfo", "CSR_MAP", "csr_field",
@@ -377,6 +377,13 @@ def _both(n):
 # binary32, 2, 4, 11 or 22 in binary64) at the same latency; the assembler's checker, the ISS, the
 # kernel scheduler and the random-program generator follow (see ``issue_rules``).
 CORDIC_INTERVAL = _both(1)
+
+# How the f-register file's banks are built (rtl/regfile.py): "lutram" (distributed RAM, read
+# asynchronously in R) or "bram" (block RAM, read synchronously from D).  Both give the same
+# values in the same cycles.  binary64 takes block RAM: its 42 banks of 64 x 64 bits need 2,688
+# DPR16X4, 10,752 distributed-RAM LUTs, more than the LFE5U-85F's 10,455 (docs/fpga.md).
+REGFILE_BANK_KINDS = ("lutram", "bram")
+REGFILE_BANKS = {"binary32": "lutram", "binary64": "bram"}
 
 
 UNITS = {

@@ -38,6 +38,17 @@ registers and the LVT:
 * R: each bank is read asynchronously at the registered address, the registered live code selects
   the bank, then the write-through takes the R cycle's write to the same register, if any.
 
+The banks (``banks``, ``isa.REGFILE_BANKS`` per format) are either
+
+* ``"lutram"``: read asynchronously in R at the registered address, as above (ECP5 distributed
+  RAM, ``TRELLIS_DPR16X4``), or
+* ``"bram"``: block RAM (ECP5 ``DP16KD``, one per bank and 36 bits): each bank is read
+  synchronously at the D address, transparent for its own write port (the D cycle's write to the
+  register is what R sees), so R again holds the bank's value at the start of R; the bank select
+  and the R cycle's write-through are the same.  It spends 6 x 7 block RAMs per 36 bits of width
+  (42 in binary32, 84 in binary64) instead of 2,688 DPR16X4 in binary64, more distributed RAM
+  than an LFE5U-85F has.
+
 Priority is resolved before the banks, so at most one port writes a register in a cycle and
 the LVT entry names exactly the bank holding the current value.  Why distributed RAM and not
 block RAM: a 64-word bank would waste 7/8 of a DP16KD (512 x 36), and a block RAM's synchronous
@@ -55,7 +66,11 @@ __all__ = ["RegFile"]
 
 
 class RegFile(wiring.Component):
-    def __init__(self, width, n_read, n_write, nregs=isa.NUM_FREGS):
+    def __init__(self, width, n_read, n_write, nregs=isa.NUM_FREGS, banks="lutram"):
+        if banks not in isa.REGFILE_BANK_KINDS:
+            raise ValueError(f"register-file banks must be one of {', '.join(isa.REGFILE_BANK_KINDS)}, "
+                             f"not {banks!r}")
+        self.banks = banks
         self.width = width
         self.nregs = nregs
         abits = (nregs - 1).bit_length()
@@ -144,8 +159,12 @@ class RegFile(wiring.Component):
             wp = mem.write_port()
             m.d.comb += [wp.en.eq(en[p]), wp.addr.eq(self.wr_addr[p]), wp.data.eq(self.wr_data[p])]
             for k in range(self.n_read):
-                rp = mem.read_port(domain="comb")
-                m.d.comb += rp.addr.eq(r_addr[k][p])
+                if self.banks == "bram":       # addressed in D, the D cycle's write passed through
+                    rp = mem.read_port(domain="sync", transparent_for=(wp,))
+                    m.d.comb += rp.addr.eq(addrs[k])
+                else:
+                    rp = mem.read_port(domain="comb")
+                    m.d.comb += rp.addr.eq(r_addr[k][p])
                 bank_out[p][k] = rp.data
         for k in range(self.n_read):
             self._read_port(m, k, en, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
