@@ -68,15 +68,6 @@ def _sra(v, k):
     return ((v.as_unsigned() >> k) | Mux(v[w - 1], top, 0)).as_signed()
 
 
-def _addsub(a, b, sub, w):
-    """``a - b`` if ``sub`` else ``a + b``, in ``w`` bits: one adder with the subtrahend's bits
-    inverted by ``sub`` and ``sub`` as the carry in (rather than a sum, a difference and a
-    multiplexer)."""
-    ones = (1 << w) - 1
-    flip = Mux(sub, ones, 0)
-    return (a.as_unsigned() + (b.as_unsigned() ^ flip) + sub)[:w].as_signed()
-
-
 class Cordic(wiring.Component):
     def __init__(self, fmt=isa.BINARY32):
         if isinstance(fmt, str):
@@ -119,8 +110,7 @@ class Cordic(wiring.Component):
     def _group(self, m, x, y, z, md, groups, sel):
         """IPC CORDIC iterations on (x, y, z) in mode ``md``: those of iteration group
         ``groups[sel]`` (``sel`` picks one of the groups a folded stage runs, a shift by a
-        multiplexed constant).  Each of x, y, z takes one adder that adds or subtracts
-        (``_addsub``), and the shifts are arithmetic (``_sra``)."""
+        multiplexed constant).  The shifts are arithmetic (``_sra``)."""
         P, W = self.P, self.P.W
         vec, circ = md[0], ~md[1]
 
@@ -137,7 +127,11 @@ class Cordic(wiring.Component):
             ang = Mux(md[1], pick([Const(P.ATAN_L[k], signed(W)) for k in ks]),
                       Mux(md[0], pick([Const(P.ATAN_R[k], signed(W)) for k in ks]),
                           pick([Const(P.ATAN_Q[k], signed(W)) for k in ks])))
-            x, y, z = _addsub(x, ys, ~neg, W), _addsub(y, xs, neg, W), _addsub(z, ang, ~neg, W)
+            # both candidates, then the select: neg arrives while the adders run (one adder per
+            # coordinate, the subtrahend inverted by neg, is half the area, but puts neg and its
+            # fan-out before the carry chains: 90.3 MHz in the one-group probe, docs/fpga.md)
+            x, y, z = (Mux(neg, x + ys, x - ys)[:W].as_signed(), Mux(neg, y - xs, y + xs)[:W].as_signed(),
+                       Mux(neg, z + ang, z - ang)[:W].as_signed())
         return x, y, z
 
     def _iterations(self, m, s, meta, stage):
