@@ -59,6 +59,19 @@ def _bitlen(m, v, name="bl"):
     return out
 
 
+def _sra(v, k):
+    """``v >> k`` (arithmetic) for a constant ``k``, written as a logical shift and a mask of sign
+    bits: the same wires after synthesis, and a shift and a select in Verilator (Amaranth writes a
+    signed shift as a concatenation of sign-bit copies, which Verilator evaluates bit by bit)."""
+    w = len(v)
+    if k == 0:
+        return v
+    if k >= w:
+        return Mux(v[w - 1], Const(-1, signed(w)), Const(0, signed(w)))
+    top = ((1 << k) - 1) << (w - k)
+    return ((v.as_unsigned() >> k) | Mux(v[w - 1], top, 0)).as_signed()
+
+
 class Cordic(wiring.Component):
     def __init__(self, fmt=isa.BINARY32):
         if isinstance(fmt, str):
@@ -101,7 +114,7 @@ class Cordic(wiring.Component):
     def _group(self, m, x, y, z, md, groups, sel):
         """IPC CORDIC iterations on (x, y, z) in mode ``md``: those of iteration group
         ``groups[sel]`` (``sel`` picks one of the groups a folded stage runs, a shift by a
-        multiplexed constant)."""
+        multiplexed constant).  The shifts are arithmetic (``_sra``)."""
         P, W = self.P, self.P.W
         vec, circ = md[0], ~md[1]
 
@@ -110,16 +123,19 @@ class Cordic(wiring.Component):
 
         for i in range(IPC):
             ks = [g0 * IPC + i for g0 in groups]
-            neg = Mux(vec, ~y[W - 1], z[W - 1])
-            xs = pick([x >> k for k in ks])
-            ys = Mux(circ, pick([y >> k for k in ks]), 0)
+            neg = Signal(name=f"cd{self._ngroup}_neg")
+            self._ngroup += 1
+            m.d.comb += neg.eq(Mux(vec, ~y[W - 1], z[W - 1]))
+            xs = pick([_sra(x, k) for k in ks])
+            ys = Mux(circ, pick([_sra(y, k) for k in ks]), 0)
             ang = Mux(md[1], pick([Const(P.ATAN_L[k], signed(W)) for k in ks]),
                       Mux(md[0], pick([Const(P.ATAN_R[k], signed(W)) for k in ks]),
                           pick([Const(P.ATAN_Q[k], signed(W)) for k in ks])))
-            nx = Mux(neg, x + ys, x - ys)[:W].as_signed()
-            ny = Mux(neg, y - xs, y + xs)[:W].as_signed()
-            nz = Mux(neg, z + ang, z - ang)[:W].as_signed()
-            x, y, z = nx, ny, nz
+            # both candidates, then the select: neg arrives while the adders run (one adder per
+            # coordinate, the subtrahend inverted by neg, is half the area, but puts neg and its
+            # fan-out before the carry chains: 90.3 MHz in the one-group probe, docs/fpga.md)
+            x, y, z = (Mux(neg, x + ys, x - ys)[:W].as_signed(), Mux(neg, y - xs, y + xs)[:W].as_signed(),
+                       Mux(neg, z + ang, z - ang)[:W].as_signed())
         return x, y, z
 
     def _iterations(self, m, s, meta, stage):
@@ -157,11 +173,13 @@ class Cordic(wiring.Component):
 
     # ---- pipeline helpers ----------------------------------------------------------------------
     def _stage(self, d):
-        """Register every entry of the dict d (one pipeline register, ``p<k>_<name>``)."""
+        """Register every entry of the dict d (one pipeline register, ``p<k>_<name>``).  Only
+        ``valid`` is reset: the data registers need no reset (nothing reads them without
+        ``valid``), which spares their reset logic in the FPGA and in the Verilator model."""
         self._nreg += 1
         out = {}
         for k, v in d.items():
-            s = Signal(v.shape(), name=f"p{self._nreg}_{k}")
+            s = Signal(v.shape(), name=f"p{self._nreg}_{k}", reset_less=k != "valid")
             self._m.d.sync += s.eq(v)
             out[k] = s
         return out
@@ -488,7 +506,7 @@ class Cordic(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        self._m, self._nreg = m, 0
+        self._m, self._nreg, self._ngroup = m, 0, 0
         s = self._stage_a(m)
         for block in (self._stage_b, self._stage_c, self._stage_d, self._stage_e):
             s = block(m, s)
