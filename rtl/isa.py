@@ -386,6 +386,8 @@ REGFILE_BANK_KINDS = ("lutram", "bram")
 REGFILE_BANKS = {"binary32": "lutram", "binary64": "bram"}
 
 
+_FDIV = {"binary32": 19, "binary64": 35}
+
 UNITS = {
     "fadd": Unit("fadd", WritePort.A, True, _both(7), _both(1), "IEEE add/subtract"),
     "fcmp": Unit("fcmp", WritePort.A, True, _both(2), _both(1),
@@ -393,8 +395,8 @@ UNITS = {
     "fsgn": Unit("fsgn", WritePort.A, True, _both(1), _both(1), "abs, neg, copysign, move"),
     "fcvt": Unit("fcvt", WritePort.A, True, _both(5), _both(1), "int32/float and format conversions"),
     "fmul": Unit("fmul", WritePort.M, True, {"binary32": 7, "binary64": 8}, _both(1), "IEEE multiply"),
-    "fdiv": Unit("fdiv", WritePort.D, False, {"binary32": 19, "binary64": 35},
-                 {"binary32": 19, "binary64": 35}, "divide and square root, radix-4 digit recurrence"),
+    "fdiv": Unit("fdiv", WritePort.D, False, _FDIV, _FDIV,   # not pipelined: issue interval = latency
+                 "divide and square root, radix-4 digit recurrence"),
     "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 54}, CORDIC_INTERVAL,
                    "circular CORDIC: sin, cos, sincos, atan2"),
     "load": Unit("load", WritePort.L, True, _both(2), _both(1), "data memory to register"),

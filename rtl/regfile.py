@@ -52,9 +52,9 @@ The banks (``banks``, ``isa.REGFILE_BANKS`` per format) are either
   than an LFE5U-85F has.
 
 Priority is resolved before the banks, so at most one port writes a register in a cycle and
-the LVT entry names exactly the bank holding the current value.  Why distributed RAM and not
-block RAM: a 64-word bank would waste 7/8 of a DP16KD (512 x 36), and a block RAM's synchronous
-read would need its address one stage earlier still, from the fetch.
+the LVT entry names exactly the bank holding the current value.  Why binary32 keeps distributed
+RAM: a 64-word bank uses 1/8 of a DP16KD (512 x 36), and the distributed-RAM core is the one
+measured on the board (``docs/fpga.md``).
 """
 
 from amaranth.hdl import Const, Module, Mux, Signal, unsigned
