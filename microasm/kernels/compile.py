@@ -50,7 +50,7 @@ LOAD_RESERVE_FRACTION = 0.1     # keep this fraction of the registers free for r
 # scheduling strategies tried in turn (the shortest schedule wins): operations whose height is within
 # the window of the remaining resource time are scheduled by height, the others in trace order;
 # None schedules everything by height
-STRATEGIES = ((24, False), (0, False), (48, False), (None, False), (None, True))
+STRATEGIES = ((24, 0.25), (0, 0.5), (48, 0.25), (12, 1), (24, 0), (0, 0))
 MIN_REGS = 3                    # two operands and a result (sincos: one operand, two results)
 MAX_IDLE = 200                  # cycles without issuing an operation or storing an output: give up
 GOOD_ENOUGH = 1.05              # stop trying strategies once within this factor of the lower bound
@@ -222,8 +222,8 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
         raise CompileError(f"kernel needs {fixed_words} data words; data memory has {dmem_depth}")
     best = None
     for k, strategy in enumerate(STRATEGIES, 1):
-        window, early = strategy
-        how = ("height" if window is None else f"slack {window}") + (", early stores" if early else "")
+        window, beta = strategy
+        how = ("height" if window is None else f"slack {window}") + (f", order - {beta} height" if beta else "")
         if progress:
             progress(k, len(STRATEGIES), how, None)
         sched = _Scheduler(g, ops, consumers, stores, home, set(memvals), lat, rules, nregs, strategy,
@@ -305,7 +305,7 @@ class _Scheduler:
         self.rules = rules        # unit -> issue interval, for the units whose interval is above 1
         self.nregs = nregs
         self.spill_size = 0
-        self.window, self.early_stores = strategy
+        self.window, self.beta = strategy
 
     def run(self):
         ops, consumers = self.ops, self.consumers
@@ -347,7 +347,7 @@ class _Scheduler:
             horizon = max(max(rem_slot.values()), mem_left) - self.window if self.window is not None else -1
 
             def prio(o, horizon=horizon):
-                return (0, -o.height, o.index) if o.height >= horizon else (1, o.order, o.index)
+                return (0, -o.height, o.index) if o.height >= horizon else (1, o.order - self.beta * o.height, o.index)
             cand = [ops[i] for i in frontier
                     if all(s in reg_of and ready[s] <= t for s in ops[i].srcs)]
             cand.sort(key=prio)
@@ -408,14 +408,14 @@ class _Scheduler:
             pressure = len(free) <= reserve
             store_c.sort(key=lambda n: (remaining[n] != 1, n))      # stores that free a register first
             if load_c:
-                s, (lkey, not_urgent) = min(load_c.items(), key=lambda kv: (kv[1], kv[0]))
+                s, (_, not_urgent) = min(load_c.items(), key=lambda kv: (kv[1], kv[0]))
                 urgent = not not_urgent
-                critical = urgent and lkey[0] == 0
-            if store_c and (pressure or not load_c or (self.early_stores and not critical)):
+            if store_c and (pressure or not load_c):
                 mem = ("st", store_c[0])
             elif load_c:
-                progress = bool(slots) or any(ready[v] > t for v in reg_of)
-                if free and (len(free) > reserve or urgent or not progress):
+                # a load that does not complete an operation's operands is held back while few registers
+                # are free, unless no operation issues this cycle (the registers would idle anyway)
+                if free and (len(free) > reserve or urgent or not slots):
                     mem = ("ld", s)
                 elif store_c:
                     mem = ("st", store_c[0])
