@@ -46,7 +46,7 @@ __all__ = ["CompileError", "CompiledKernel", "compile_graph", "MachineOp"]
 _MNEMONIC = {"add": "add", "sub": "sub", "mul": "mul", "div": "div", "sqrt": "sqrt", "neg": "neg",
              "sin": "sin", "cos": "cos", "atan2": "atan2"}
 _ROUNDS = {m for m, o in isa.MNEMONICS.items() if o.rounds}
-LOAD_RESERVE_FRACTION = 0.1     # keep this fraction of the registers free for results when loading
+LOAD_RESERVE_FRACTION = 0.05     # keep this fraction of the registers free for results when loading
 # scheduling strategies tried in turn (the shortest schedule wins): operations whose height is within
 # the window of the remaining resource time are scheduled by height, the others in trace order;
 # None schedules everything by height
