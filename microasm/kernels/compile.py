@@ -7,7 +7,9 @@ argument become one ``sincos``) -> an integrated list scheduler and register all
 Scheduler (cycle by cycle, one microinstruction per cycle):
 
 * every value has a latency-weighted *height* (longest path to the end of the program, the final
-  store included); ready operations are issued highest first;
+  store included); ready operations whose height is within a window of the remaining resource
+  time are issued highest first, the others in trace order less a multiple of their height
+  (``STRATEGIES``: several windows and multiples are tried, the shortest schedule is kept);
 * per cycle at most one operation per slot (add-class, multiply, divide/sqrt/CORDIC) and one memory
   transfer (load or store); an operation issues only when each operand's producer latency has
   elapsed (``rtl.isa`` latencies, never hard-coded); write port A (add 4, sign ops 1, compare 2,
@@ -19,7 +21,8 @@ Scheduler (cycle by cycle, one microinstruction per cycle):
   register freed by a reader in cycle t may be the destination of an operation issued in cycle t
   (operands are read at issue);
 * inputs and constants live in data memory and are loaded when a consumer is about to become ready
-  (loads are held back when few registers are free); when an operation or load is blocked for lack
+  (a load that does not complete an operation's operands is held back while few registers are
+  free, unless no operation issues in that cycle); when an operation or load is blocked for lack
   of registers, a victim (the value whose next use is least urgent) is dropped if it has a memory
   copy (input, constant, earlier spill) or stored to a spill slot otherwise, and reloaded when needed;
 * outputs are stored when ready (an input that is an output as it is, loaded when the memory slot
@@ -47,9 +50,11 @@ _MNEMONIC = {"add": "add", "sub": "sub", "mul": "mul", "div": "div", "sqrt": "sq
              "sin": "sin", "cos": "cos", "atan2": "atan2"}
 _ROUNDS = {m for m, o in isa.MNEMONICS.items() if o.rounds}
 LOAD_RESERVE_FRACTION = 0.05     # keep this fraction of the registers free for results when loading
-# scheduling strategies tried in turn (the shortest schedule wins): operations whose height is within
-# the window of the remaining resource time are scheduled by height, the others in trace order;
-# None schedules everything by height
+# scheduling strategies (window, beta) tried in turn (the shortest schedule wins): operations whose
+# height is within the window of the remaining resource time are scheduled by height, the others by
+# trace order - beta * height (a window of None schedules everything by height).  The set was chosen
+# on the PUMA 560 kernels and the control program's entries, binary32 and binary64, CORDIC issue
+# interval 1 and 11 (docs/kernels.md)
 STRATEGIES = ((24, 0.25), (0, 0.5), (48, 0.25), (12, 1), (24, 0), (0, 0))
 MIN_REGS = 3                    # two operands and a result (sincos: one operand, two results)
 MAX_IDLE = 200                  # cycles without issuing an operation or storing an output: give up
