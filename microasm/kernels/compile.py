@@ -7,7 +7,9 @@ argument become one ``sincos``) -> an integrated list scheduler and register all
 Scheduler (cycle by cycle, one microinstruction per cycle):
 
 * every value has a latency-weighted *height* (longest path to the end of the program, the final
-  store included); ready operations are issued highest first;
+  store included); ready operations whose height is within a window of the remaining resource
+  time are issued highest first, the others in trace order less a multiple of their height
+  (``STRATEGIES``: several windows and multiples are tried, the shortest schedule is kept);
 * per cycle at most one operation per slot (add-class, multiply, divide/sqrt/CORDIC) and one memory
   transfer (load or store); an operation issues only when each operand's producer latency has
   elapsed (``rtl.isa`` latencies, never hard-coded); write port A (add 4, sign ops 1, compare 2,
@@ -19,7 +21,8 @@ Scheduler (cycle by cycle, one microinstruction per cycle):
   register freed by a reader in cycle t may be the destination of an operation issued in cycle t
   (operands are read at issue);
 * inputs and constants live in data memory and are loaded when a consumer is about to become ready
-  (loads are held back when few registers are free); when an operation or load is blocked for lack
+  (a load that does not complete an operation's operands is held back while few registers are
+  free, unless no operation issues in that cycle); when an operation or load is blocked for lack
   of registers, a victim (the value whose next use is least urgent) is dropped if it has a memory
   copy (input, constant, earlier spill) or stored to a spill slot otherwise, and reloaded when needed;
 * outputs are stored when ready (an input that is an output as it is, loaded when the memory slot
@@ -46,11 +49,13 @@ __all__ = ["CompileError", "CompiledKernel", "compile_graph", "MachineOp"]
 _MNEMONIC = {"add": "add", "sub": "sub", "mul": "mul", "div": "div", "sqrt": "sqrt", "neg": "neg",
              "sin": "sin", "cos": "cos", "atan2": "atan2"}
 _ROUNDS = {m for m, o in isa.MNEMONICS.items() if o.rounds}
-LOAD_RESERVE_FRACTION = 0.1     # keep this fraction of the registers free for results when loading
-# scheduling strategies tried in turn (the shortest schedule wins): operations whose height is within
-# the window of the remaining resource time are scheduled by height, the others in trace order;
-# None schedules everything by height
-STRATEGIES = ((24, False), (0, False), (48, False), (None, False), (None, True))
+LOAD_RESERVE_FRACTION = 0.05     # keep this fraction of the registers free for results when loading
+# scheduling strategies (window, beta) tried in turn (the shortest schedule wins): operations whose
+# height is within the window of the remaining resource time are scheduled by height, the others by
+# trace order - beta * height (a window of None schedules everything by height).  The set was chosen
+# on the PUMA 560 kernels and the control program's entries, binary32 and binary64, CORDIC issue
+# interval 1 and 11 (docs/kernels.md)
+STRATEGIES = ((24, 0.25), (0, 0.5), (48, 0.25), (12, 1), (24, 0), (0, 0))
 MIN_REGS = 3                    # two operands and a result (sincos: one operand, two results)
 MAX_IDLE = 200                  # cycles without issuing an operation or storing an output: give up
 GOOD_ENOUGH = 1.05              # stop trying strategies once within this factor of the lower bound
@@ -222,8 +227,8 @@ def compile_graph(g: Graph, name="kernel", fmt="binary32", nregs=isa.NUM_FREGS, 
         raise CompileError(f"kernel needs {fixed_words} data words; data memory has {dmem_depth}")
     best = None
     for k, strategy in enumerate(STRATEGIES, 1):
-        window, early = strategy
-        how = ("height" if window is None else f"slack {window}") + (", early stores" if early else "")
+        window, beta = strategy
+        how = ("height" if window is None else f"slack {window}") + (f", order - {beta} height" if beta else "")
         if progress:
             progress(k, len(STRATEGIES), how, None)
         sched = _Scheduler(g, ops, consumers, stores, home, set(memvals), lat, rules, nregs, strategy,
@@ -305,7 +310,7 @@ class _Scheduler:
         self.rules = rules        # unit -> issue interval, for the units whose interval is above 1
         self.nregs = nregs
         self.spill_size = 0
-        self.window, self.early_stores = strategy
+        self.window, self.beta = strategy
 
     def run(self):
         ops, consumers = self.ops, self.consumers
@@ -347,7 +352,7 @@ class _Scheduler:
             horizon = max(max(rem_slot.values()), mem_left) - self.window if self.window is not None else -1
 
             def prio(o, horizon=horizon):
-                return (0, -o.height, o.index) if o.height >= horizon else (1, o.order, o.index)
+                return (0, -o.height, o.index) if o.height >= horizon else (1, o.order - self.beta * o.height, o.index)
             cand = [ops[i] for i in frontier
                     if all(s in reg_of and ready[s] <= t for s in ops[i].srcs)]
             cand.sort(key=prio)
@@ -408,14 +413,14 @@ class _Scheduler:
             pressure = len(free) <= reserve
             store_c.sort(key=lambda n: (remaining[n] != 1, n))      # stores that free a register first
             if load_c:
-                s, (lkey, not_urgent) = min(load_c.items(), key=lambda kv: (kv[1], kv[0]))
+                s, (_, not_urgent) = min(load_c.items(), key=lambda kv: (kv[1], kv[0]))
                 urgent = not not_urgent
-                critical = urgent and lkey[0] == 0
-            if store_c and (pressure or not load_c or (self.early_stores and not critical)):
+            if store_c and (pressure or not load_c):
                 mem = ("st", store_c[0])
             elif load_c:
-                progress = bool(slots) or any(ready[v] > t for v in reg_of)
-                if free and (len(free) > reserve or urgent or not progress):
+                # a load that does not complete an operation's operands is held back while few registers
+                # are free, unless no operation issues this cycle (the registers would idle anyway)
+                if free and (len(free) > reserve or urgent or not slots):
                     mem = ("ld", s)
                 elif store_c:
                     mem = ("st", store_c[0])
