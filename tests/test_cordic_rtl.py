@@ -132,13 +132,17 @@ def test_latency_matches_isa(fmt):
     dut = Cordic(fmt)
     dut._MustUse__silence = True      # inspected, not elaborated
     assert dut.latency == isa.latency("cordic", fmt.name)
-    assert isa.issue_interval("cordic", fmt.name) == 1
+    assert dut.stages * isa.issue_interval("cordic", fmt.name) == g.params(fmt).N // 2
     assert dut.latency - 1 >= dut.core_regs
 
 
 @pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
-def test_amaranth_sim_back_to_back(fmt):
-    """A new operation every cycle, then bubbles: exact latency and golden bits/flags."""
+def test_amaranth_sim_back_to_back(monkeypatch, fmt):
+    """The fully pipelined build (issue interval 1, whatever rtl/isa.py's default): a new
+    operation every cycle, then bubbles: exact latency and golden bits/flags."""
+    import dataclasses
+    spec = isa.UNITS["cordic"]
+    monkeypatch.setitem(isa.UNITS, "cordic", dataclasses.replace(spec, interval={**spec.interval, fmt.name: 1}))
     cases = case_list(fmt, 160, seed=7)
     schedule = list(cases[:120])
     for i, c in enumerate(cases[120:]):   # then every other cycle
@@ -248,7 +252,8 @@ def build_cordic_exe(fmt):
     text = cordic_verilog(fmt)
     w = fmt.width
     harness = V.stream_harness("cordic", [("i_op", 3), ("i_a", w), ("i_b", w), ("i_ftz", 1)],
-                               [("o_result", w), ("o_result2", w), ("o_flags", 5)])
+                               [("o_result", w), ("o_result2", w), ("o_flags", 5)],
+                               interval=isa.issue_interval("cordic", fmt.name))
     return V, V.build_executable(f"cordic_{fmt.name}", {"cordic.v": text}, "cordic", harness)
 
 
