@@ -376,7 +376,7 @@ def _both(n):
 # physical stages (rtl/cordic.py; R must divide its 22 / 44 iteration groups: 2 or 11 in
 # binary32, 2, 4, 11 or 22 in binary64) at the same latency; the assembler's checker, the ISS, the
 # kernel scheduler and the random-program generator follow (see ``issue_rules``).  binary32 keeps
-# R = 1 (the fastest per period; the LFE5U-85F holds it), binary64 takes 11: at R = 1 its CORDIC
+# R = 1 (the LFE5U-85F holds it; folded, its stage halves the clock), binary64 takes 11: at R = 1 its CORDIC
 # alone would outgrow the LFE5U-85F, at 11 the core fits it (docs/fpga.md).
 CORDIC_INTERVAL = {"binary32": 1, "binary64": 11}
 
