@@ -273,6 +273,7 @@ class _Builder:
         self.iss, self.ars = iss, ars
         t, pc = isa.PIPELINE_FILL, start_pc
         self.div_pending, self.div_free = None, 0
+        unit_free = {}            # a folded unit (an issue interval above 1): its next free cycle
         issued = 0
         while True:
             self.apply(t)
@@ -284,8 +285,11 @@ class _Builder:
             issued += 1
             for slot in slots:
                 if slot[0] not in (None, "fdiv"):
-                    # a folded unit (an issue interval, isa.issue_rules): the interpreter checks it
-                    raise NotStraight(f"issue interval of {slot[0]}")
+                    # a folded unit (isa.issue_rules): straight-line timing is static, so the spacing
+                    # is proven here once; an early issue is left to the interpreter (IssueFault)
+                    if t < unit_free.get(slot[0], 0):
+                        raise NotStraight(f"issue interval of {slot[0]}")
+                    unit_free[slot[0]] = t + iss.rules[slot[0]]
                 entries = self.fp_slot(t, slot)
                 land = t + slot[2]
                 if slot[0] == "fdiv":

@@ -113,9 +113,15 @@ def run_image(image, engine, *, rounding, ftz, cycle_limit, vcd=None, max_cycles
         raise UsageError(f"the cycle limit {cycle_limit} does not fit in the 32-bit CYCLE_LIMIT CSR")
     try:
         if engine == "iss":
+            from golden.iss import IssueFault
             from golden.iss import run as run_iss
             try:
                 return run_iss(image, rounding=rounding, ftz=ftz, cycle_limit=cycle_limit, max_cycles=max_cycles)
+            except IssueFault as exc:
+                # a folded unit issued again too early (a program the assembler's checker rejects):
+                # what the hardware computes then is not defined, so the ISS refuses to predict it
+                raise UsageError(f"{str(exc).removeprefix('ISS: ')}; the result is undefined on the "
+                                 "hardware (the assembler's checker rejects such a program)") from None
             except RuntimeError as exc:
                 if "no halt" not in str(exc):
                     raise

@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from microasm.cli import main
@@ -143,7 +143,7 @@ def memory_check(b, obj, limit):
     assert got == [int(w, 16) for w in b["data"]]
 
 
-def run_bundle(b, engine, limit):
+def run_bundle(b, engine, limit, with_err=False):
     argv = ["--engine", engine, "--json", "--cycle-limit", limit]
     if isinstance(b, dict) and isinstance(b.get("symbols"), dict) and "buf" in b["symbols"]:
         argv += ["--sym", "buf"]
@@ -151,7 +151,7 @@ def run_bundle(b, engine, limit):
     obj = check_outcome(rc, out, err)
     if too_wide(b):
         assert rc == 2 and "wider than" in err, err
-    return rc, obj
+    return (rc, obj, err) if with_err else (rc, obj)
 
 
 LIMITS = st.integers(1, 400)
@@ -162,10 +162,16 @@ LIMITS = st.integers(1, 400)
 @FAST
 @given(b=bundles(wide=True), limit=LIMITS)
 def test_random_bundles_iss(b, limit):
-    rc, obj = run_bundle(b, "iss", limit)
-    if not too_wide(b):
+    rc, obj, err = run_bundle(b, "iss", limit, with_err=True)
+    if not too_wide(b) and not early_issue(rc, err):
         assert rc != 2, "a well-formed bundle was refused"
         memory_check(b, obj, limit)
+
+
+def early_issue(rc, err):
+    """The ISS's refusal of a program that issues a folded unit (an issue interval above 1, e.g.
+    a binary64 CORDIC) again too early: the hardware result is undefined there."""
+    return rc == 2 and "before its issue interval" in err and "undefined on the hardware" in err
 
 
 @FAST
@@ -190,10 +196,11 @@ def test_random_bundles_rtl(engine):
     @FEW
     @given(b=bundles(ud, dd, formats=formats), limit=st.sampled_from([1, 30, 200]))
     def check(b, limit):
+        rc_iss, ref, err = run_bundle(b, "iss", limit, with_err=True)
+        assume(not early_issue(rc_iss, err))          # nothing defined to compare
         rc, obj = run_bundle(b, engine, limit)
         assert rc != 2
         memory_check(b, obj, limit)
-        rc_iss, ref = run_bundle(b, "iss", limit)
         assert rc_iss == rc and {**obj, "engine": "iss"} == ref
     check()
 

@@ -145,14 +145,21 @@ def _slot_ops(fmt):
     return a_ops, [op for op in XOp if op != XOp.NOP]
 
 
-def _random_word(rng, fmt, a_ops, x_ops, last):
+_CORDIC_XOPS = {op for op in XOp if op != XOp.NOP and isa.MNEMONICS[op.name.lower()].unit == "cordic"}
+
+
+def _random_word(rng, fmt, a_ops, x_ops, last, cordic_ok=True):
+    """One random microinstruction; ``cordic_ok`` False leaves CORDIC operations out of the x slot
+    (the unit's issue interval has not passed since the last one)."""
     reg = lambda: rng.randrange(NREG)           # noqa: E731
+    if not cordic_ok:
+        x_ops = [op for op in x_ops if op not in _CORDIC_XOPS]
     f = {}
     if rng.random() < 0.7:
         f.update(a_op=rng.choice(a_ops), a_d=reg(), a_s1=reg(), a_s2=reg(), a_rm=rng.randrange(5))
     if rng.random() < 0.7:
         f.update(m_op=MOp.MUL, m_d=reg(), m_s1=reg(), m_s2=reg(), m_rm=rng.randrange(5))
-    if rng.random() < 0.25:
+    if x_ops and rng.random() < 0.25:
         f.update(x_op=rng.choice(x_ops), x_d=reg(), x_d2=reg(), x_s1=reg(), x_s2=reg(), x_rm=rng.randrange(5))
     if rng.random() < 0.5:
         f.update(mem_op=rng.choice([MemOp.LD, MemOp.ST]), mem_r=reg(), mem_ar=0, mem_mode=rng.choice([0, 2]),
@@ -178,7 +185,12 @@ def _program(seed, fmt, special):
         a_ops = [AOp.ADD, AOp.SUB, AOp.MIN, AOp.MAX, AOp.ABS, AOp.NEG, AOp.CPSGN, AOp.MOV, AOp.CLT, AOp.CEQ]
         x_ops = [XOp.SIN, XOp.COS, XOp.SINCOS, XOp.ATAN2]
     n = rng.randint(5, 120)
-    ucode = [_random_word(rng, fmt, a_ops, x_ops, i == n - 1) for i in range(n)]
+    interval = isa.issue_interval("cordic", fmt.name)
+    ucode, last_cordic = [], -interval
+    for i in range(n):        # straight line: instruction i issues in cycle i + fill
+        ucode.append(_random_word(rng, fmt, a_ops, x_ops, i == n - 1, cordic_ok=i - last_cordic >= interval))
+        if isa.decode(ucode[-1])["x_op"] in _CORDIC_XOPS:
+            last_cordic = i
     data = _operands(fmt, rng, NDATA) if special else _finite_data(fmt, rng, NDATA)
     return Image(format=fmt.name, ucode=ucode, data=data), rng
 

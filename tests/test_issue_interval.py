@@ -97,6 +97,34 @@ def test_iss_refuses_a_too_early_issue_and_agrees_when_spaced(monkeypatch, folde
     assert got.state() == want.state() and got.halt_reason == isa.HaltReason.HALT
 
 
+def test_traced_iss_keeps_the_interval(folded):
+    """The ISS's compiled trace takes programs with a folded unit: on a spaced program it equals
+    the interpreter; an early issue it leaves to the interpreter, which raises the IssueFault."""
+    spaced = assemble_text(program(folded), "p.uasm")
+    fast, ref = ISS(spaced, trace_after=1), ISS(spaced, trace_after=None)
+    for _ in range(2):
+        got, want = fast.run(), ref.run()
+        assert got.state() == want.state() and got.cycles == want.cycles
+    assert fast.traced_runs >= 1
+    early = ISS(assemble_text(program(folded - 1), "p.uasm", check=False), trace_after=1)
+    for _ in range(2):
+        with pytest.raises(IssueFault, match="cordic issued at pc=4"):
+            early.run()
+    assert early.traced_runs == 0
+
+
+def test_engines_refuse_an_early_issue_in_one_line(folded):
+    """A program from outside the assembler's checker (an image) that issues the folded unit too
+    early: the iss engine stops with one UsageError line, not a traceback."""
+    from microasm.errors import UsageError
+    early = assemble_text(program(folded - 1), "p.uasm", check=False)
+    with pytest.raises(UsageError) as info:
+        engines.run_image(early, "iss", rounding=isa.RoundingMode.RNE, ftz=False, cycle_limit=0)
+    assert str(info.value) == (f"cordic issued at pc=4 in cycle {isa.PIPELINE_FILL + 4}, 1 cycle(s) before its "
+                               f"issue interval {folded} has passed; the result is undefined on the hardware "
+                               "(the assembler's checker rejects such a program)")
+
+
 def test_random_programs_keep_the_interval(folded):
     """The random-program generator spaces CORDIC operations: its programs assemble (the checker
     accepts them) and run on the ISS without an IssueFault."""
