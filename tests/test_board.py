@@ -31,6 +31,7 @@ def _fake_tools(ran, fmax):
     return run_step
 
 
+@pytest.mark.slow
 def test_build_plan_has_bridge_pins_and_relative_script(tmp_path, monkeypatch):
     ran = []
     monkeypatch.setattr(ulx3s, "_run_step", _fake_tools(ran, 30.0))

@@ -179,6 +179,7 @@ def test_two_programs_one_session_reset_between():
     _same(run_image(bridge, b), run_iss(b))
 
 
+@pytest.mark.slow
 def test_bit_level_uart_pins():
     """The whole UART path (receiver, protocol, transmitter) at 4 clocks per bit: identification,
     a burst write and read back, a bad frame, the CONFIG the build reports."""

@@ -136,7 +136,8 @@ def test_latency_matches_isa(fmt):
     assert dut.latency - 1 >= dut.core_regs
 
 
-@pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
+@pytest.mark.parametrize("fmt", [f if f.width == 32 else pytest.param(f, marks=pytest.mark.slow) for f in FMTS],
+                         ids=lambda f: f.name)
 def test_amaranth_sim_back_to_back(monkeypatch, fmt):
     """The fully pipelined build (issue interval 1, whatever rtl/isa.py's default): a new
     operation every cycle, then bubbles: exact latency and golden bits/flags."""
@@ -180,7 +181,7 @@ def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra):
             assert r2 == e2, (c, hex(r2), hex(e2))
 
 
-@pytest.mark.parametrize("interval", [2, 11])
+@pytest.mark.parametrize("interval", [2, pytest.param(11, marks=pytest.mark.slow)])
 def test_amaranth_sim_folded_stages(monkeypatch, interval):
     """An issue interval R in rtl/isa.py folds the iterations onto N/(2R) physical stages that
     each run R iteration groups: same latency, same bits, for operations R or more cycles apart."""

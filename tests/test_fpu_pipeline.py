@@ -83,8 +83,8 @@ def test_unit_rejects_latency_below_two(monkeypatch, cls):
         cls("binary32")
 
 
-@pytest.mark.parametrize("fmt,lat", [("binary32", 13), ("binary32", 18), ("binary32", 20), ("binary64", 20),
-                                     ("binary64", 33), ("binary64", 35)])
+@pytest.mark.parametrize("fmt,lat", [("binary32", 13), ("binary32", 18), ("binary32", 20),
+                                     *(pytest.param("binary64", lat, marks=pytest.mark.slow) for lat in (20, 33, 35))])
 def test_divsqrt_places_round_registers_from_latency(monkeypatch, fmt, lat):
     """Cycles the latency leaves after the recurrence become registers inside the rounding, and
     one beyond the rounding's cut points the issue cycle's register between the leading-zero

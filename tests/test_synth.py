@@ -227,6 +227,7 @@ def test_command_line_reproduces_the_options():
 
 
 @pytest.mark.fpga
+@pytest.mark.slow
 @pytest.mark.parametrize("mark_collisions", [True, False])
 def test_data_memory_maps_to_block_ram_only_with_the_collision_marks(tmp_path, mark_collisions):
     """The data memory (two ports that both read and write) infers DP16KD only when the flow marks
