@@ -131,8 +131,9 @@ def _resolve_rm(rm):
 class UnitSpec:
     """How a unit is built and driven: its class, its input ports in the row order
     (op, a, b, rm, ftz; ``rm`` absent where the unit does not round), its output ports (``None``
-    width: the format width), whether it needs the wrapper that adds a ``sync`` domain, and its
-    busy output (non-pipelined units)."""
+    width: the format width), whether it needs the wrapper that adds a ``sync`` domain, its
+    busy output (non-pipelined units), and the ``rtl.isa`` unit whose issue interval spaces the
+    rows (a folded unit: a new row at most every ``isa.issue_interval`` cycles)."""
     module: str
     cls: str
     op_bits: int = 5
@@ -140,6 +141,13 @@ class UnitSpec:
     outputs: tuple = (("o_result", None), ("o_flags", 5))
     wrap: bool = True
     busy: str | None = None
+    isa_unit: str | None = None
+
+
+def issue_interval(unit, fmt_name):
+    """Cycles between two rows presented to ``unit`` (1 unless the ISA folds it)."""
+    spec = unit_spec(unit)
+    return isa.issue_interval(spec.isa_unit, fmt_name) if spec.isa_unit else 1
 
 
 UNITS = {
@@ -151,7 +159,7 @@ UNITS = {
     "sign": UnitSpec(".sign", "FPSign"),
     # the same top level and ports as tests/test_cordic_rtl.py's harness, so the build is shared
     "cordic": UnitSpec("..cordic", "Cordic", op_bits=3, has_rm=False, wrap=False,
-                       outputs=(("o_result", None), ("o_result2", None), ("o_flags", 5))),
+                       outputs=(("o_result", None), ("o_result2", None), ("o_flags", 5)), isa_unit="cordic"),
 }
 
 
@@ -260,7 +268,8 @@ def executable_for(unit, fmt_name):
         fmt = isa.FORMATS[fmt_name]
         inputs = [(name, width) for name, width, _col in _inputs(unit, fmt_name)]
         outs = [(n, fmt.width if w is None else w) for n, w in _ports(unit)]
-        harness = stream_harness(top, inputs, outs, busy=unit_spec(unit).busy)
+        harness = stream_harness(top, inputs, outs, busy=unit_spec(unit).busy,
+                                 interval=issue_interval(unit, fmt_name))
         _EXE[key] = build_executable(f"{top}_{fmt_name}", {f"{top}.v": verilog_for(unit, fmt_name)}, top, harness)
     return _EXE[key]
 
@@ -379,8 +388,9 @@ def run_verilator(function, fmt, rm, ftz, operands):
 # --------------------------------------------------------------------------------------------
 
 def run_rows_amaranth(unit, fmt_name, rows):
-    """Run raw rows through the Amaranth simulator (pipelined units: one row per cycle; divide/sqrt:
-    a new row whenever ``o_busy`` is low).  Returns the output array like the verilator engine."""
+    """Run raw rows through the Amaranth simulator (pipelined units: one row per cycle, a folded
+    unit one every issue interval; divide/sqrt: a new row whenever ``o_busy`` is low).  Returns
+    the output array like the verilator engine."""
     from amaranth.sim import Simulator
 
     dut = _wrapped(unit, fmt_name)
@@ -391,13 +401,14 @@ def run_rows_amaranth(unit, fmt_name, rows):
     busy = unit_spec(unit).busy
     inputs = _inputs(unit, fmt_name)
     state = {"got": 0}
+    interval = issue_interval(unit, fmt_name)
 
     async def bench(ctx):
-        nxt = 0
-        idle = 0
+        nxt = idle = cycle = ready_at = 0
         while state["got"] < n and idle < 1000:
-            present = nxt < n and not (busy and ctx.get(getattr(dut, busy)))
+            present = nxt < n and cycle >= ready_at and not (busy and ctx.get(getattr(dut, busy)))
             if present:
+                ready_at = cycle + interval
                 for name, _width, col in inputs:
                     ctx.set(getattr(dut, name), int(rows[nxt, col]))
                 ctx.set(dut.i_valid, 1)
@@ -413,6 +424,7 @@ def run_rows_amaranth(unit, fmt_name, rows):
             elif nxt >= n:
                 idle += 1
             await ctx.tick()
+            cycle += 1
 
     sim = Simulator(dut)
     sim.add_clock(1e-6)
