@@ -313,10 +313,10 @@ def _rtl_root():
     return Path(rtl.__file__).resolve().parent
 
 
-def _harness_source():
-    """The C++ batch harness (``rtl/sim/rap_harness.cpp``); the defines of :func:`_harness` go first."""
-    return (_rtl_root() / "sim" / "rap_harness.cpp").read_text()
-
+def _harness_source(fname="rap_harness.cpp"):
+    """A C++ source of the harness (``rtl/sim/``); the batch harness gets the defines of
+    :func:`_harness` first."""
+    return (_rtl_root() / "sim" / fname).read_text()
 
 
 def _harness(fmt, ucode_depth, dmem_depth):
@@ -329,6 +329,13 @@ def _harness(fmt, ucode_depth, dmem_depth):
     defs.update({f"CSR_{c.name}": f"{int(c)}u" for c in CSR})
     head = "".join(f"#define {k} {v}\n" for k, v in defs.items())
     return head + _harness_source()
+
+
+def _harness_files(fmt, ucode_depth, dmem_depth):
+    """The C++ of a RAP model's one executable: the batch harness (:func:`_harness`), the
+    interactive one (``rtl/sim/rap_host.cpp``, ``--host``), their bus helpers and the dispatcher."""
+    return {"rap_main.cpp": _harness_source("rap_main.cpp"), "rap_bus.h": _harness_source("rap_bus.h"),
+            "rap_harness.cpp": _harness(fmt, ucode_depth, dmem_depth), "rap_host.cpp": _harness_source("rap_host.cpp")}
 
 
 _VERILOG_CACHE = {}
@@ -412,14 +419,15 @@ def verilog_text(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAUL
 
 
 def verilator_executable(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
-    """The compiled batch harness for one RAP configuration (built once, cached by content).  It
-    is built with ``--trace`` (:data:`VERILATOR_FLAGS`) and writes a waveform only when run with
-    ``--vcd PATH``, so traced and untraced runs share one model."""
+    """The compiled harness of one RAP configuration (built once, cached by content): the batch
+    harness, or with ``--host`` first the interactive one of ``microasm.host`` (one Verilator build
+    serves both).  It is built with ``--trace`` (:data:`VERILATOR_FLAGS`) and writes a waveform
+    only when run with ``--vcd PATH``, so traced and untraced runs share one model."""
     from rtl.sim.verilator import build_executable
     fmt = isa.FORMATS[fmt] if isinstance(fmt, str) else fmt
     text = verilog_text(fmt, ucode_depth, dmem_depth, sim=True)
     name = f"rap-{fmt.short}-u{ucode_depth}-d{dmem_depth}"
-    return build_executable(name, {"rap.v": text}, "rap", _harness(fmt, ucode_depth, dmem_depth),
+    return build_executable(name, {"rap.v": text}, "rap", _harness_files(fmt, ucode_depth, dmem_depth),
                             cflags=CFLAGS, verilator_flags=tuple(VERILATOR_FLAGS))
 
 

@@ -74,11 +74,11 @@ import numpy as np
 from rtl import isa
 from rtl.isa import CSR, HaltReason, RoundingMode
 
-from .engines import DEFAULT_MAX_CYCLES, EngineError, verilog_text
+from .engines import DEFAULT_MAX_CYCLES, EngineError, verilator_executable
 
 __all__ = ["Session", "SessionFault", "CallResult", "BusTransport", "LineTransport", "PipeTransport",
            "AmaranthTransport",
-           "ENGINES", "host_executable"]
+           "ENGINES", "host_command"]
 
 ENGINES = ("iss", "amaranth", "verilator")
 DEFAULT_TIMEOUT = 120.0          # seconds without an answer from a harness process
@@ -374,27 +374,17 @@ class PipeTransport(LineTransport):
         self._err.close()
 
 
-def _host_source():
-    import rtl
-    return (Path(rtl.__file__).resolve().parent / "sim" / "rap_host.cpp").read_text()
-
-
-def host_executable(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
-    """The interactive harness for one RAP configuration, built with tracing support (switched on
-    at run time by ``--vcd``); cached by content on disk, and per process."""
+def host_command(fmt, ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
+    """The argv of the interactive harness for one RAP configuration: the configuration's Verilator
+    executable (``microasm.engines.verilator_executable``, built with tracing support, switched on
+    at run time by ``--vcd``; cached by content on disk, and per process) with ``--host``."""
     fmt = isa.FORMATS[fmt] if isinstance(fmt, str) else fmt
-    return _host_executable(fmt.name, ucode_depth, dmem_depth)
+    return [str(_host_executable(fmt.name, ucode_depth, dmem_depth)), "--host"]
 
 
 @functools.cache
 def _host_executable(fname, ucode_depth, dmem_depth):
-    from rtl.sim.verilator import build_executable
-
-    from .engines import CFLAGS
-    fmt = isa.FORMATS[fname]
-    text = verilog_text(fmt, ucode_depth, dmem_depth, sim=True)
-    return build_executable(f"rap-host-{fmt.short}-u{ucode_depth}-d{dmem_depth}", {"rap.v": text}, "rap",
-                            _host_source(), cflags=CFLAGS, verilator_flags=("--trace",))
+    return verilator_executable(fname, ucode_depth, dmem_depth)
 
 
 class AmaranthTransport(BusTransport):
@@ -670,7 +660,7 @@ class Session:
         elif engine == "amaranth":
             t = AmaranthTransport(self.fmt, image.ucode_depth, image.dmem_depth, vcd=vcd)
         elif engine == "verilator":
-            argv = [host_executable(self.fmt, image.ucode_depth, image.dmem_depth)]
+            argv = host_command(self.fmt, image.ucode_depth, image.dmem_depth)
             if vcd is not None:
                 Path(vcd).parent.mkdir(parents=True, exist_ok=True)
                 argv += ["--vcd", vcd]

@@ -13,7 +13,7 @@ import pytest
 
 from microasm.assembler import assemble_file
 from microasm.engines import EngineError, run_image
-from microasm.host import BusTransport, PipeTransport, Session, SessionFault, decode, encode, host_executable
+from microasm.host import BusTransport, PipeTransport, Session, SessionFault, decode, encode, host_command
 from rtl import isa
 from rtl.isa import CSR, HaltReason, RoundingMode
 
@@ -187,7 +187,7 @@ def test_bus_traffic_verilator():
     """A call is one batch (one pipe round trip) of host-bus operations: data-window writes and
     reads, CSR writes of CYCLE_LIMIT/START_PC/CTRL, CSR reads of STATUS/CYCLES/HALT_PC/FLAGS."""
     img = assemble_file(STATE)
-    rec = Recorder(PipeTransport([host_executable(img.fmt)]))
+    rec = Recorder(PipeTransport(host_command(img.fmt)))
     with Session(img, rec) as s:
         assert s.engine == "verilator"
         load = rec.batches[0]
@@ -344,7 +344,7 @@ def test_encoding():
 def test_transport_operations():
     """The BusTransport primitives on their own: CSR and data-window accesses by isa address."""
     fmt = isa.FORMATS["binary32"]
-    t = PipeTransport([host_executable(fmt)])
+    t = PipeTransport(host_command(fmt))
     try:
         assert t.read(isa.HOST_REGION["csr"][0] | CSR.ID) == isa.MAGIC | fmt.width
         base = isa.HOST_REGION["dmem"][0]

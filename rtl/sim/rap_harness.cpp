@@ -1,5 +1,7 @@
-// RAP batch harness (driven by microasm/engines.py; defines prepended there): runs programs read from stdin through the host bus.
-// Built with --trace; a waveform is written only when asked for (--vcd PATH), so one model serves traced and untraced runs.
+// RAP batch harness (driven by microasm/engines.py; defines prepended there): runs programs read
+// from stdin through the host bus.  Entry point rap_batch_main, called by rap_main.cpp.  Built with
+// --trace; a waveform is written only when asked for (--vcd PATH), so one model serves traced and
+// untraced runs.
 #include <chrono>
 #include <ctime>
 #include <cstdint>
@@ -8,41 +10,7 @@
 #include <cstring>
 #include <string>
 #include <vector>
-#include "verilated.h"
-#include "Vrap.h"
-#if VM_TRACE  // set by Verilator: 1 in the project's --trace build (0 only in bench_core.py --untraced)
-#include "verilated_vcd_c.h"
-#endif
-
-static Vrap* top;
-static uint64_t sim_time = 0, total_cycles = 0;
-#if VM_TRACE
-static VerilatedVcdC* tfp = nullptr;  // open only with --vcd
-#define DUMP(t) do { if (tfp) tfp->dump(t); } while (0)
-#else
-#define DUMP(t) do { } while (0)
-#endif
-
-static void tick() {
-    top->raw_clk = 1; top->eval();
-    DUMP(sim_time * 10 + 5);
-    top->raw_clk = 0; top->eval();
-    DUMP(sim_time * 10 + 10);
-    sim_time++;
-}
-
-static void bus_write(uint32_t addr, uint32_t value) {
-    top->bus_addr = addr; top->bus_wdata = value; top->bus_we = 1; top->bus_re = 0;
-    tick();
-    top->bus_we = 0;
-}
-
-static uint32_t bus_read(uint32_t addr) {
-    top->bus_addr = addr; top->bus_re = 1; top->bus_we = 0;
-    tick();
-    top->bus_re = 0;
-    return top->bus_rdata;
-}
+#include "rap_bus.h"
 
 static char* p;
 static std::string token() {
@@ -63,7 +31,7 @@ static void hex_lanes(const std::string& h, uint32_t* out, int n) {
     }
 }
 
-int main(int argc, char** argv) {
+int rap_batch_main(int argc, char** argv) {
     VerilatedContext* ctx = new VerilatedContext;
     const char* vcd = nullptr;
     unsigned long long max_cycles = 10000000ULL;
@@ -71,19 +39,7 @@ int main(int argc, char** argv) {
         if (!strcmp(argv[i], "--vcd") && i + 1 < argc) vcd = argv[++i];
         else if (!strcmp(argv[i], "--max-cycles") && i + 1 < argc) max_cycles = strtoull(argv[++i], nullptr, 10);
     }
-#if VM_TRACE
-    if (vcd) ctx->traceEverOn(true);
-    top = new Vrap{ctx};
-    if (vcd) {
-        tfp = new VerilatedVcdC;
-        top->trace(tfp, 99);
-        tfp->open(vcd);
-        if (!tfp->isOpen()) { fprintf(stderr, "cannot write %s\n", vcd); return 2; }
-    }
-#else
-    if (vcd) { fprintf(stderr, "this model was built without --trace\n"); return 2; }
-    top = new Vrap{ctx};
-#endif
+    if (!open_trace(ctx, vcd, "rap_harness")) return 2;
     std::vector<char> buf;
     {
         char chunk[1 << 16];
@@ -162,9 +118,7 @@ int main(int argc, char** argv) {
             "wave_start=%llu wave_end=%llu\n", run_cycles, (unsigned long long)sim_time, secs, cpu, rcpu,
             run_start, run_end);
     fflush(stdout);
-#if VM_TRACE
-    if (tfp) tfp->close();
-#endif
+    close_trace();
     top->final();
     delete top;
     delete ctx;

@@ -18,7 +18,9 @@
 // write is one pipe round trip.
 //
 // Options: --vcd PATH writes a waveform (the model is always built with --trace; tracing is
-// switched on only here, so traced and untraced sessions share one executable).
+// switched on only here, so traced and untraced sessions share one executable).  Entry point
+// rap_host_main, called by rap_main.cpp for `--host`: the batch harness and this one are one
+// executable, so each RAP configuration is compiled by Verilator once.
 #include <cstdint>
 #include <ctime>
 #include <cstdio>
@@ -27,35 +29,9 @@
 #include <string>
 #include <vector>
 #include <unistd.h>
-#include "verilated.h"
-#include "verilated_vcd_c.h"
-#include "Vrap.h"
+#include "rap_bus.h"
 
-static Vrap* top;
-static VerilatedVcdC* tfp = nullptr;
-static uint64_t sim_time = 0, run_cycles = 0;
-
-static void tick() {
-    top->raw_clk = 1; top->eval();
-    if (tfp) tfp->dump(sim_time * 10 + 5);
-    top->raw_clk = 0; top->eval();
-    if (tfp) tfp->dump(sim_time * 10 + 10);
-    sim_time++;
-}
-
-static void bus_write(uint32_t addr, uint32_t value) {
-    top->bus_addr = addr; top->bus_wdata = value; top->bus_we = 1; top->bus_re = 0;
-    tick();
-    top->bus_we = 0;
-}
-
-// reads are registered: bus_rdata holds the word in the cycle after bus_re
-static uint32_t bus_read(uint32_t addr) {
-    top->bus_addr = addr; top->bus_re = 1; top->bus_we = 0;
-    tick();
-    top->bus_re = 0;
-    return top->bus_rdata;
-}
+static uint64_t run_cycles = 0;
 
 // ---- input: lines from fd 0 through our own buffer, so we know when it is empty (then flush)
 static std::vector<char> inbuf;
@@ -79,6 +55,7 @@ static bool read_line(std::string& line) {
     }
 }
 
+namespace {
 struct Args {
     const char* p;
     bool ok = true;
@@ -92,6 +69,7 @@ struct Args {
         return v;
     }
 };
+}  // namespace
 
 static void command(const std::string& line) {
     if (line.empty()) return;
@@ -157,21 +135,14 @@ static void command(const std::string& line) {
     printf("e malformed command: %.60s\n", line.c_str());
 }
 
-int main(int argc, char** argv) {
+int rap_host_main(int argc, char** argv) {
     const char* vcd = nullptr;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--vcd") && i + 1 < argc) vcd = argv[++i];
         else { fprintf(stderr, "rap_host: unknown option %s\n", argv[i]); return 2; }
     }
     VerilatedContext* ctx = new VerilatedContext;
-    if (vcd) ctx->traceEverOn(true);
-    top = new Vrap{ctx};
-    if (vcd) {
-        tfp = new VerilatedVcdC;
-        top->trace(tfp, 99);
-        tfp->open(vcd);
-        if (!tfp->isOpen()) { fprintf(stderr, "rap_host: cannot open %s\n", vcd); return 2; }
-    }
+    if (!open_trace(ctx, vcd, "rap_host")) return 2;
     // reset through the wrapper's flip-flop (two edges in reset, one to leave it), then only the bus
     top->raw_clk = 0; top->rst_req = 1; top->bus_we = 0; top->bus_re = 0; top->eval();
     tick(); tick();
@@ -183,7 +154,7 @@ int main(int argc, char** argv) {
         command(line);
     }
     fflush(stdout);
-    if (tfp) { tfp->close(); delete tfp; }
+    close_trace();
     top->final();
     delete top;
     delete ctx;

@@ -147,14 +147,16 @@ def _version() -> str:
     return proc.stdout.strip()
 
 
-def build_executable(name: str, verilog_sources: dict, top: str, harness_cpp: str,
+def build_executable(name: str, verilog_sources: dict, top: str, harness_cpp,
                      cflags=("-O2",), verilator_flags=()) -> Path:
-    """Compile ``verilog_sources`` ({filename: text}) with ``harness_cpp`` (which provides
-    ``main``) into an executable; return its path.  Builds are cached by content and guarded by a
-    file lock, so parallel test workers build each design once."""
+    """Compile ``verilog_sources`` ({filename: text}) with ``harness_cpp`` (the C++ text that
+    provides ``main``, or {filename: text} of several C++ sources and headers) into an executable;
+    return its path.  Builds are cached by content and guarded by a file lock, so parallel test
+    workers build each design once."""
+    harness = {"harness.cpp": harness_cpp} if isinstance(harness_cpp, str) else dict(harness_cpp)
     h = hashlib.sha256()
-    for part in (_version(), top, harness_cpp, repr(tuple(cflags)), repr(tuple(verilator_flags)),
-                 repr(BUILD_FLAGS)):
+    cpp_key = [harness_cpp] if isinstance(harness_cpp, str) else [f"{k}\0{v}" for k, v in sorted(harness.items())]
+    for part in (_version(), top, *cpp_key, repr(tuple(cflags)), repr(tuple(verilator_flags)), repr(BUILD_FLAGS)):
         h.update(part.encode())
         h.update(b"\0")
     for fname in sorted(verilog_sources):
@@ -178,10 +180,14 @@ def build_executable(name: str, verilog_sources: dict, top: str, harness_cpp: st
             for fname, text in verilog_sources.items():
                 (work / fname).write_text(text)
                 files.append(str(work / fname))
-            (work / "harness.cpp").write_text(harness_cpp)
+            cpp = []
+            for fname, text in harness.items():
+                (work / fname).write_text(text)
+                if fname.endswith(".cpp"):
+                    cpp.append(str(work / fname))
             cmd = [str(verilator_bin()), "--cc", "--exe", "--build", "-j", "2", "--top-module", top,
                    *BUILD_FLAGS, "-CFLAGS", " ".join(cflags), "--Mdir", str(work / "obj"), *verilator_flags,
-                   *files, str(work / "harness.cpp")]
+                   *files, *cpp]
             proc = subprocess.run(cmd, capture_output=True, text=True, env=verilator_env(), cwd=work)
             built = work / "obj" / f"V{top}"
             if proc.returncode != 0 or not built.exists():
