@@ -159,7 +159,7 @@ def test_amaranth_sim_back_to_back(monkeypatch, fmt):
             assert r2 == e2, (c, hex(r2), hex(e2))
 
 
-@pytest.mark.parametrize("extra", [1, 2])
+@pytest.mark.parametrize("extra", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra):
     """One cycle more than the datapath minimum splits stage P1; more adds delay registers: exact
     latency and golden bits either way."""

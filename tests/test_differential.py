@@ -6,7 +6,7 @@ count.
 Cost (normal run): one Verilator build of the binary32 core (cached by content, ~1.5-2 min the
 first time, shared with test_core_engines), then ~35-75 s for 2,000 random programs (assembly,
 static check and ISS in Python dominate; one harness launch runs them all); ~30-50 s for the
-Amaranth programs.  The normal tier runs a fifth of each seed range, the slow tier the rest.
+Amaranth programs.  The normal tier runs a tenth of each seed range, the slow tier the rest.
 The binary64 Verilator run (400 programs) is marked slow: its own build.
 """
 
@@ -27,7 +27,7 @@ EXAMPLES = sorted((ROOT / "examples").glob("*.uasm"))
 N_VERILATOR = 2000
 N_AMARANTH32 = 40
 N_AMARANTH64 = 12
-QUICK = 5                  # the normal tier runs 1/QUICK of each range
+QUICK = 10                 # the normal tier runs 1/QUICK of each range
 
 
 def _tiers(start, n):

@@ -27,8 +27,10 @@ def _latencies(cls):
     return sorted({2, 2 + len(cls.CUTS) // 2, top})
 
 
-CASES = [(u, f, lat) for u, (cls, *_rest) in UNITS.items() for f in ("binary32", "binary64")
-         for lat in _latencies(cls)]
+# the quick tier builds each unit at its minimum latency (every cut point collapsed); the slow tier
+# at the others
+CASES = [pytest.param(u, f, lat, marks=() if lat == 2 else pytest.mark.slow)
+         for u, (cls, *_rest) in UNITS.items() for f in ("binary32", "binary64") for lat in _latencies(cls)]
 
 
 @pytest.mark.parametrize("unit,fmt,lat", CASES)
@@ -83,7 +85,8 @@ def test_unit_rejects_latency_below_two(monkeypatch, cls):
         cls("binary32")
 
 
-@pytest.mark.parametrize("fmt,lat", [("binary32", 13), ("binary32", 18), ("binary32", 20),
+@pytest.mark.parametrize("fmt,lat", [("binary32", 18),
+                                     *(pytest.param("binary32", lat, marks=pytest.mark.slow) for lat in (13, 20)),
                                      *(pytest.param("binary64", lat, marks=pytest.mark.slow) for lat in (20, 33, 35))])
 def test_divsqrt_places_round_registers_from_latency(monkeypatch, fmt, lat):
     """Cycles the latency leaves after the recurrence become registers inside the rounding, and

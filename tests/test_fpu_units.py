@@ -278,7 +278,8 @@ def test_docs_latency_table_matches_isa():
     assert latency_table() in text, "docs/fpu.md latency table is stale: run python -m rtl.fpu.docs"
 
 
-@pytest.mark.parametrize("fmt,lat", [("binary32", 10), ("binary64", 17), ("binary64", 10)])
+@pytest.mark.parametrize("fmt,lat", [("binary32", 10), ("binary64", 17),
+                                     pytest.param("binary64", 10, marks=pytest.mark.slow)])
 def test_divsqrt_follows_isa_latency(monkeypatch, fmt, lat):
     """FPDivSqrt derives its digits per cycle from isa.latency: a shorter latency in rtl/isa.py
     (e.g. 17 for binary64, which would beat the 1986 RAP's ~22-cycle divide) needs no RTL change."""

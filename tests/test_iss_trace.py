@@ -195,13 +195,18 @@ def _program(seed, fmt, special):
     return Image(format=fmt.name, ucode=ucode, data=data), rng
 
 
+# the quick tier runs the first quarter of the seeds, the slow tier the rest
+SEED_TIERS = [pytest.param(range(0, 15), id="quick"), pytest.param(range(15, 60), id="rest", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("seeds", SEED_TIERS)
 @pytest.mark.parametrize("fmt", FORMATS, ids=lambda f: f.name)
 @pytest.mark.parametrize("special", [False, True], ids=["finite", "special"])
-def test_random_straight_line_programs(fmt, special):
+def test_random_straight_line_programs(fmt, special, seeds):
     """Every random program, in every rounding mode, twice in a row (the second run resumes from
     the first's registers, as a session does): trace == interpreter on the whole state."""
     traced = runs = 0
-    for seed in range(60):
+    for seed in seeds:
         img, rng = _program(seed, fmt, special)
         for rm in RoundingMode:
             ref, fast = ISS(img, trace_after=None), ISS(img, trace_after=1)

@@ -62,7 +62,9 @@ def check_against_reference(kernel, rb, ck, outs, v, fmt):
     assert checked
 
 
-@pytest.mark.parametrize("rname", ROBOTS)
+# the quick tier runs every kernel on every robot but the Stanford arm (a second six-joint arm
+# after the PUMA 560), which the slow tier adds
+@pytest.mark.parametrize("rname", [pytest.param(r, marks=pytest.mark.slow) if r == "stanford" else r for r in ROBOTS])
 @pytest.mark.parametrize("kernel", NAMES)
 def test_kernel_iss_bit_exact_and_reference(kernel, rname):
     ck, img = compiled(kernel, rname)

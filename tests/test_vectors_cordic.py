@@ -94,8 +94,8 @@ def _cases(files):
     return sum(len(p.read_text().splitlines()) for p in files)
 
 
-@pytest.mark.parametrize("fmt", [
-    isa.BINARY32, pytest.param(isa.BINARY64, marks=pytest.mark.slow)], ids=lambda f: f.name)
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", [isa.BINARY32, isa.BINARY64], ids=lambda f: f.name)
 def test_verilator_bit_exact_with_golden(tmp_path, capsys, fmt):
     files = _golden_files(tmp_path, fmt, 300)
     rc, out, m = _run(capsys, files, "verilator", 0)

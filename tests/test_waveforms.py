@@ -158,7 +158,8 @@ def test_verilator_waveform(tmp_path):
     check_waveform(vcd, 10, traced.cycles)
 
 
-@pytest.mark.parametrize("engine", engines.ENGINES)
+@pytest.mark.parametrize("engine", [pytest.param(e, marks=pytest.mark.slow) if e == "amaranth" else e
+                                    for e in engines.ENGINES])
 def test_no_halt_leaves_nothing(tmp_path, engine):
     # small memories on the Amaranth simulator; the Verilator model of the default configuration
     depths = {"ucode_depth": 32, "dmem_depth": 16} if engine == "amaranth" else {}
