@@ -151,3 +151,5 @@ def test_report_json(capsys):
     terms = {t["term"]: t for t in data["table1"]}
     assert terms["kinematics"]["paper_mul"] == 387 and terms["dynamics_terms"]["paper_add"] == 1055
     assert data["per_period"]["cycles"] == sum(k[n]["cycles"] for n in data["per_period"]["kernels"])
+    # the controller kernel computes the kinematics itself: a period is not charged for them twice
+    assert "controller" in data["per_period"]["kernels"] and not {"fk", "jacobian"} & set(data["per_period"]["kernels"])

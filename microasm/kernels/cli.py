@@ -18,7 +18,9 @@ ENGINES = ("reference",) + PROGRAM_ENGINES
 DEFAULT_CLOCK_MHZ = 50.0
 REPORT_KERNELS = ("fk", "jacobian", "kinematics", "cartesian_error", "controller", "rnea", "le_terms",
                   "le_accumulate", "force_loop", "seraji")
-PER_PERIOD = ("fk", "jacobian", "controller", "le_accumulate")
+# what the control program runs every period: the controller kernel computes the kinematics (fk, the
+# Jacobian and J q') itself, so fk and jacobian are not counted again
+PER_PERIOD = ("controller", "le_accumulate")
 
 
 def register(sub):
@@ -382,6 +384,7 @@ def cmd_report(args):
                   f"{t['solve_add']} add, {t['solve_div']} div): {t['kernel_mul']} mul, {t['kernel_add']} add in all")
     pp = data["per_period"]
     print()
-    print(f"per-period work ({' + '.join(pp['kernels'])}): {pp['cycles']} cycles, {pp['time_us']:.2f} us")
+    print(f"per-period work ({' + '.join(pp['kernels'])}; the controller includes the kinematics): "
+          f"{pp['cycles']} cycles, {pp['time_us']:.2f} us")
     sys.stdout.flush()
     return 0
