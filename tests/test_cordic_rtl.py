@@ -1,14 +1,13 @@
 """RTL CORDIC unit (rtl/cordic.py) against the golden model (golden/cordic.py), bit for bit.
 
 Cost (2 shared cores): the Amaranth-simulator tests take ~20 s.  ``slow``: the Verilator lint
-~10 s (binary32) / ~40 s (binary64), mostly the Verilog conversion (shared with the equivalence
-run of the same process).  The Verilator equivalence runs
+~10 s (binary32) / ~40 s (binary64), mostly the Verilog conversion (cached on disk and shared
+with the equivalence runs and tests/test_vectors_cordic.py through ``rtl.fpu.engines``).  The Verilator equivalence runs
 (``slow``) build each format once (~1 min / ~2.5 min, cached in ~/.cache/rap by content) and then
 stream 100,000 inputs per function and format: ~40 s per format with the build cached, most of
 it golden-model time.
 """
 
-import functools
 import math
 import random
 import struct
@@ -20,6 +19,7 @@ from amaranth.sim import Simulator
 from golden import cordic as g
 from rtl import isa
 from rtl.cordic import Cordic
+from rtl.fpu import engines
 
 XOp = isa.XOp
 FMTS = [isa.BINARY32, isa.BINARY64]
@@ -241,21 +241,16 @@ def _verilator():
     return V
 
 
-@functools.cache
 def cordic_verilog(fmt):
-    """Verilog of the unit (converted once per process: ~10 s for binary32, ~40 s for binary64)."""
-    from rtl.sim import verilator as V
-    return V.to_verilog(Cordic(fmt), name="cordic")
+    """Verilog of the unit, as the vector runner builds it (``rtl.fpu.engines``: converted once
+    and cached on disk by the RTL's hash, so the lint, these runs and tests/test_vectors_cordic.py
+    share one conversion: ~10 s for binary32, ~40 s for binary64)."""
+    return engines.verilog_for("cordic", fmt.name)
 
 
 def build_cordic_exe(fmt):
-    V = _verilator()
-    text = cordic_verilog(fmt)
-    w = fmt.width
-    harness = V.stream_harness("cordic", [("i_op", 3), ("i_a", w), ("i_b", w), ("i_ftz", 1)],
-                               [("o_result", w), ("o_result2", w), ("o_flags", 5)],
-                               interval=isa.issue_interval("cordic", fmt.name))
-    return V, V.build_executable(f"cordic_{fmt.name}", {"cordic.v": text}, "cordic", harness)
+    """The unit's stream harness (``rtl.fpu.engines.executable_for``), one row every issue interval."""
+    return _verilator(), engines.executable_for("cordic", fmt.name)
 
 
 def test_latency_below_datapath_minimum_rejected(monkeypatch):
