@@ -8,7 +8,8 @@ both signs), then random encodings biased towards extreme exponents and fraction
 comparison is exact, NaNs included (both sides return the canonical NaN).
 
 Cost: ~25 s on one core with the Verilator builds cached (N_IEEE cases per rounding mode in IEEE
-mode and N_FTZ in fast mode, per operation).
+mode and N_FTZ in fast mode, per operation; the normal tier runs a quarter of them, the slow tier
+the other three quarters with other seeds).
 """
 
 import zlib
@@ -63,11 +64,21 @@ def run_differential(name, n_ieee, n_ftz, seed):
     return failures
 
 
+QUICK = 4             # the normal tier runs 1/QUICK of the cases, the slow tier the rest (other seeds)
+TIERS = [pytest.param(0, id="quick"), pytest.param(1, id="rest", marks=pytest.mark.slow)]
+
+
+def _share(n, tier):
+    return n // QUICK if tier == 0 else n - n // QUICK
+
+
+@pytest.mark.parametrize("tier", TIERS)
 @pytest.mark.parametrize("name", FUNCS)
-def test_random_vs_golden(name):
+def test_random_vs_golden(name, tier):
     info = engines.FUNCTIONS[name]
     n = N_DIV if info.unit == "divsqrt" else N_IEEE
-    failures = run_differential(name, n, min(n, N_FTZ), seed=zlib.crc32(name.encode()))
+    failures = run_differential(name, _share(n, tier), _share(min(n, N_FTZ), tier),
+                                seed=zlib.crc32(name.encode()) + 7919 * tier)
     assert not failures, "\n".join(failures)
 
 
