@@ -161,9 +161,9 @@ class RAP(wiring.Component):
         m.submodules.ucode = self.ucode = MicrocodeMemory(self.ucode_depth)
         m.submodules.dmem = self.dmem = DataMemory(self.fmt.width, self.dmem_depth)
         m.submodules.alu = self.alu = AddressALU()
-        m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS),
-                                                  banks=isa.REGFILE_BANKS[self.fmt.name])
         self.wport = {name: k for k, name in enumerate(WRITE_PORTS)}
+        m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS),
+                                            banks=isa.REGFILE_BANKS[self.fmt.name], early=(self.wport["a"],))
         self.fcc = Signal(name="fcc_q")
         self.csr = self._csr_registers()
         m.d.comb += [self.ucode.f_addr.eq(seq.fetch_addr), seq.fetch_data.eq(self.ucode.f_data),
@@ -228,6 +228,15 @@ class RAP(wiring.Component):
         rf, k = self.rf, self.wport[port]
         self._m.d.comb += [rf.wr_en[k].eq(valid), rf.wr_addr[k].eq(dest), rf.wr_data[k].eq(data)]
 
+    def _early(self, name, cond):
+        """``cond`` for the word in I if it issues: ``i_valid & cond`` instead of ``issue & cond``.
+        They differ only in a cycle in which the sequencer stops without issuing, and then the words
+        in R and D are discarded, so what the register file's write-through gives them does not
+        matter; the issue decision stays off the write-through's path."""
+        early = Signal(name=f"{name}_early")
+        self._m.d.comb += early.eq(self.seq.i_valid & cond)
+        return early
+
     def _memory_slot(self):
         """Loads and stores (port L); returns the load as a pseudo unit for the drain counter."""
         m, seq, dmem = self._m, self.seq, self.dmem
@@ -271,7 +280,8 @@ class RAP(wiring.Component):
         out, writes = [], []
         for uname in A_UNITS:
             ops = [o for o in isa.OPS if o.slot == "add" and o.unit == uname and (W == 64 or not o.binary64_only)]
-            sel = self._issue(uname, Cat(*(iw.a_op == o.op for o in ops)).any())
+            is_op = Cat(*(iw.a_op == o.op for o in ops)).any()
+            sel = self._issue(uname, is_op)
             unit = self._start_unit(uname, sel, iw.a_op, self.opnd["a_s1"], self.opnd["a_s2"], iw.a_rm)
             if unit is None:
                 continue
@@ -282,7 +292,9 @@ class RAP(wiring.Component):
             if cmp_ops:
                 m.d.comb += tag.cmp.eq(Cat(*(iw.a_op == o for o in cmp_ops)).any())
             t = _delay(m, tag, L - 1, f"{uname}_tag")
-            writes.append((t.valid & ~t.cmp, t.dest, unit.o_result))
+            # a zero-delay tag's write (L = 1) as the write-through sees it: from i_valid, not issue
+            early = self._early(uname, is_op) if L == 1 else t.valid
+            writes.append((t.valid & ~t.cmp, early & ~t.cmp, t.dest, unit.o_result))
             if cmp_ops:
                 with m.If(t.valid & t.cmp):
                     m.d.sync += self.fcc.eq(unit.o_fcc)
@@ -291,13 +303,18 @@ class RAP(wiring.Component):
         return out
 
     def _port_a(self, writes):
-        """Port A: one register write per cycle.  ``writes`` (valid, dest, data) lowest priority
-        first; of those landing together the last valid one is written, the others are lost
-        (their IEEE flags still count: ``_flags``)."""
-        valid, dest, data = Const(0, 1), Const(0, 6), Const(0, self.fmt.width)
-        for v, d, x in writes:
-            valid, dest, data = valid | v, Mux(v, d, dest), Mux(v, x, data)
-        self._write_back("a", valid, dest, data)
+        """Port A: one register write per cycle.  ``writes`` (valid, early valid, dest, data) lowest
+        priority first; of those landing together the last valid one is written, the others are
+        lost (their IEEE flags still count: ``_flags``).  The selector is built twice: on the valids
+        for the banks, on the early valids (:meth:`_early`) for the register file's write-through."""
+        rf, k = self.rf, self.wport["a"]
+        for view, (en, addr, wdata) in enumerate(((rf.wr_en, rf.wr_addr, rf.wr_data),
+                                                  (rf.wt_en, rf.wt_addr, rf.wt_data))):
+            valid, dest, data = Const(0, 1), Const(0, 6), Const(0, self.fmt.width)
+            for w in writes:
+                v, d, x = w[view], w[2], w[3]
+                valid, dest, data = valid | v, Mux(v, d, dest), Mux(v, x, data)
+            self._m.d.comb += [en[k].eq(valid), addr[k].eq(dest), wdata[k].eq(data)]
 
     def _mul_slot(self):
         m, iw = self._m, self.seq.i_insn

@@ -29,16 +29,21 @@ one synchronous write port and one asynchronous read port):
   reads as 0 (a register reads 0 until its first write after reset).
 
 The read, split over the two stages so that the microcode memory's output drives only
-registers and the LVT:
+registers:
 
-* D: the LVT is read at the word's address, with a bypass of the D cycle's writes (the port that
-  writes the register now is its live port from the next cycle on); the live code and the address
-  are registered.  The address register is replicated per write port (one copy per bank group,
-  each driving one write port's banks), with ``keep`` on the copies; yosys' opt_merge still
-  merges identical flip-flops into one (measured, ``docs/fpga.md``), so in the ECP5 flow today one
-  register per address bit drives all six bank groups.
-* R: each bank is read asynchronously at the registered address, the registered live code selects
-  the bank, then the write-through takes the R cycle's write to the same register, if any.
+* D: the address is registered.  The address register is replicated per write port (one copy
+  per bank group, each driving one write port's banks) and once for the LVT, with ``keep`` on the
+  copies; yosys' opt_merge still merges identical flip-flops into one (measured,
+  ``docs/fpga.md``), so in the ECP5 flow today one register per address bit drives all of them.
+* R: the LVT and each bank are read asynchronously at the registered address (both already hold
+  the writes of the D cycle and before: their writes are synchronous), the live code selects the
+  bank, then the write-through takes the R cycle's write to the same register, if any.
+
+Early write ports (``early``, the core's port A): such a port ``p`` has a second view of its
+write, ``wt_en_p``/``wt_addr_p``/``wt_data_p``, which only the R cycle's write-through uses; the
+banks and the LVT take ``wr_*``.  The core drives it with the write as it will be if the word in
+I issues, so the issue decision is not on the write-through's path; the two differ only in a
+cycle whose R-stage reads are discarded (``rtl/core.py`` ``_early``).
 
 The banks (``banks``, ``isa.REGFILE_BANKS`` per format) are either
 
@@ -46,8 +51,8 @@ The banks (``banks``, ``isa.REGFILE_BANKS`` per format) are either
   RAM, ``TRELLIS_DPR16X4``), or
 * ``"bram"``: block RAM (ECP5 ``DP16KD``, one per bank and 36 bits): each bank is read
   synchronously at the D address, transparent for its own write port (the D cycle's write to the
-  register is what R sees), so R again holds the bank's value at the start of R; the bank select
-  and the R cycle's write-through are the same.  It spends 6 x 7 block RAMs per 36 bits of width
+  register is what R sees), so R again holds the bank's value at the start of R; the LVT read,
+  the bank select and the R cycle's write-through are the same.  It spends 6 x 7 block RAMs per 36 bits of width
   (42 in binary32, 84 in binary64) instead of 2,688 DPR16X4 in binary64, more distributed RAM
   than an LFE5U-85F has.
 
@@ -68,7 +73,7 @@ __all__ = ["RegFile"]
 
 
 class RegFile(wiring.Component):
-    def __init__(self, width, n_read, n_write, nregs=isa.NUM_FREGS, banks="lutram"):
+    def __init__(self, width, n_read, n_write, nregs=isa.NUM_FREGS, banks="lutram", early=()):
         if banks not in isa.REGFILE_BANK_KINDS:
             raise ValueError(f"register-file banks must be one of {', '.join(isa.REGFILE_BANK_KINDS)}, "
                              f"not {banks!r}")
@@ -80,6 +85,9 @@ class RegFile(wiring.Component):
         members = {"dbg_en": In(1), "dbg_addr": In(abits), "dbg_data": Out(width)}
         for p in range(n_write):
             members.update({f"wr_en_{p}": In(1), f"wr_addr_{p}": In(abits), f"wr_data_{p}": In(width)})
+        self.early = tuple(early)
+        for p in self.early:
+            members.update({f"wt_en_{p}": In(1), f"wt_addr_{p}": In(abits), f"wt_data_{p}": In(width)})
         for k in range(n_read):
             members.update({f"rd_addr_{k}": In(abits), f"rd_data_{k}": Out(width)})
         super().__init__(members)
@@ -88,25 +96,31 @@ class RegFile(wiring.Component):
         self.wr_en = [getattr(self, f"wr_en_{p}") for p in range(n_write)]
         self.wr_addr = [getattr(self, f"wr_addr_{p}") for p in range(n_write)]
         self.wr_data = [getattr(self, f"wr_data_{p}") for p in range(n_write)]
+        # the writes as the R-stage write-through sees them: ``wt_*`` for the ports in ``early``
+        pre = ["wt" if p in self.early else "wr" for p in range(n_write)]
+        self.wt_en = [getattr(self, f"{pre[p]}_en_{p}") for p in range(n_write)]
+        self.wt_addr = [getattr(self, f"{pre[p]}_addr_{p}") for p in range(n_write)]
+        self.wt_data = [getattr(self, f"{pre[p]}_data_{p}") for p in range(n_write)]
         self.rd_addr = [getattr(self, f"rd_addr_{k}") for k in range(n_read)]
         self.rd_data = [getattr(self, f"rd_data_{k}") for k in range(n_read)]
 
-    def _resolve_priority(self, m):
+    def _resolve_priority(self, m, wr_en, wr_addr, name):
         """Per write port: its write survives (no higher-priority port writes the same register)."""
         en = []
         for p in range(self.n_write):
-            e = Signal(name=f"we{p}")
-            beaten = [self.wr_en[q] & (self.wr_addr[q] == self.wr_addr[p]) for q in range(p + 1, self.n_write)]
-            m.d.comb += e.eq(self.wr_en[p] & ~_any(beaten) if beaten else self.wr_en[p])
+            e = Signal(name=f"{name}{p}")
+            beaten = [wr_en[q] & (wr_addr[q] == wr_addr[p]) for q in range(p + 1, self.n_write)]
+            m.d.comb += e.eq(wr_en[p] & ~_any(beaten) if beaten else wr_en[p])
             en.append(e)
         return en
 
     def _lvt(self, m, en, addrs):
-        """The live-value table read in D: per read address the code of the write port that will
-        hold the register's value at the start of the next cycle (``n_write``: never written).
-        A memory (one write port per register-file write port; at most one port's write survives
-        per register) read asynchronously, a valid bit per register (flip-flops, reset: a memory has
-        no reset) for "never written", and a bypass of this cycle's writes."""
+        """The live-value table, read in R at the registered addresses: per read port the code of
+        the write port that holds the register's value at the start of R (``n_write``: never
+        written).  A memory (one write port per register-file write port; at most one port's write
+        survives per register) read asynchronously, and a valid bit per register (flip-flops, reset:
+        a memory has no reset) for "never written".  The writes up to the D cycle's are in both
+        (synchronous writes); the R cycle's are the read port's write-through."""
         code_bits = self.n_write.bit_length()          # codes 0..n_write (n_write: never written)
         mem = Memory(shape=unsigned(code_bits), depth=self.nregs, init=[])
         m.submodules.lvt = mem
@@ -120,24 +134,20 @@ class RegFile(wiring.Component):
         codes = []
         for k, addr in enumerate(addrs):
             rp = mem.read_port(domain="comb")
-            stored = Mux(valid.bit_select(addr, 1), rp.data, self.n_write)
             live = Signal(code_bits, name=f"rd{k}_live")
-            m.d.comb += [rp.addr.eq(addr), live.eq(stored)]
-            for p in range(self.n_write):                   # at most one surviving write hits
-                with m.If(en[p] & (self.wr_addr[p] == addr)):
-                    m.d.comb += live.eq(p)
-            r_live = Signal(code_bits, name=f"rd{k}_live_r")
-            m.d.sync += r_live.eq(live)
-            codes.append(r_live)
+            m.d.comb += [rp.addr.eq(addr), live.eq(Mux(valid.bit_select(addr, 1), rp.data, self.n_write))]
+            codes.append(live)
         return codes
 
     def _address_registers(self, m, addrs):
-        """Per read port and write port, a copy of the registered read address (R stage)."""
+        """Per read port, copies of the registered read address (R stage): one per write port's
+        banks and one for the LVT."""
         out = []
         for k, addr in enumerate(addrs):
             copies = []
-            for p in range(self.n_write):
-                r = Signal.like(addr, name=f"rd{k}_addr_r{p}", attrs={"keep": 1})
+            for p in range(self.n_write + 1):
+                tag = "lvt" if p == self.n_write else p
+                r = Signal.like(addr, name=f"rd{k}_addr_r{tag}", attrs={"keep": 1})
                 m.d.sync += r.eq(addr)
                 copies.append(r)
             out.append(copies)
@@ -145,14 +155,15 @@ class RegFile(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        en = self._resolve_priority(m)
+        en = self._resolve_priority(m, self.wr_en, self.wr_addr, "we")
+        wt_en = self._resolve_priority(m, self.wt_en, self.wt_addr, "wt") if self.early else en
         addrs = list(self.rd_addr)
         last = self.n_read - 1
         shared = Signal.like(self.rd_addr[last], name="rd_addr_shared")
         m.d.comb += shared.eq(Mux(self.dbg_en, self.dbg_addr, self.rd_addr[last]))
         addrs[last] = shared
-        codes = self._lvt(m, en, addrs)
         r_addr = self._address_registers(m, addrs)
+        codes = self._lvt(m, en, [copies[self.n_write] for copies in r_addr])
         # bank outputs in R: bank_out[p][k], read at write port p's copy of read port k's address
         bank_out = [[None] * self.n_read for _ in range(self.n_write)]
         for p in range(self.n_write):
@@ -169,18 +180,19 @@ class RegFile(wiring.Component):
                     m.d.comb += rp.addr.eq(r_addr[k][p])
                 bank_out[p][k] = rp.data
         for k in range(self.n_read):
-            self._read_port(m, k, en, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
+            self._read_port(m, k, wt_en, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
         m.d.comb += self.dbg_data.eq(self.rd_data[last])
         return m
 
-    def _read_port(self, m, k, en, live, r_addr, banks):
-        """R stage of read port ``k``: the live bank, then the write-through of this cycle's write."""
+    def _read_port(self, m, k, wt_en, live, r_addr, banks):
+        """R stage of read port ``k``: the live bank, then the write-through of this cycle's write
+        (as the ``wt_*`` view gives it)."""
         stored = Signal(self.width, name=f"rd{k}_reg")
         # a multiplexer tree on the LVT code; codes from n_write up ("never written") read 0
         inputs = banks + [Const(0, self.width)] * ((1 << len(live)) - len(banks))
         m.d.comb += stored.eq(_select(inputs, live))
         # write-through: at most one surviving write targets the register (priority resolved)
-        hits = [(en[p] & (self.wr_addr[p] == r_addr[p]), self.wr_data[p]) for p in range(self.n_write)]
+        hits = [(wt_en[p] & (self.wt_addr[p] == r_addr[p]), self.wt_data[p]) for p in range(self.n_write)]
         nohit = ~_any([h for h, _ in hits])
         value = Signal(self.width, name=f"rd{k}_value")
         m.d.comb += value.eq(_one_hot_or(hits + [(nohit, stored)]))

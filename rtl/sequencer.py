@@ -15,10 +15,13 @@ Pipeline (no stalls, ever; ``isa.PRE_ISSUE_STAGES`` = 3 stages in front of I):
 * **R** holds the word registered (``r_insn``): the register file reads its banks, the address
   ALU forms the data address.  A taken BR/CALL/RET in I kills the LOOP in R; the entry it pushed
   in D is popped again (``r_pushed``), so the loop stack is as if the LOOP had never been fetched.
-* **I** holds the issuing instruction.  BR/CALL/RET act here: a taken one kills R, D and F and
-  redirects the fetch, so the next instruction issues ``BRANCH_PENALTY`` (3) cycles later.  The
-  last ``isa.LOOP_TAIL`` (4) instructions of a loop body are in F, D, R and I when F commits to
-  the loop-back, hence the checker's loop-end rule.
+* **I** holds the issuing instruction.  Every input of the issue decision is a flip-flop
+  (``limit_hit`` and the PC_RANGE test ``i_oor`` are computed a cycle earlier and registered).
+  ``i_valid`` without ``issue`` happens only in a cycle in which the sequencer stops (the words in
+  R and D are then discarded), which the core's early write-through relies on.  BR/CALL/RET act
+  here: a taken one kills R, D and F and redirects the fetch, so the next instruction issues
+  ``BRANCH_PENALTY`` (3) cycles later.  The last ``isa.LOOP_TAIL`` (4) instructions of a loop
+  body are in F, D, R and I when F commits to the loop-back, hence the checker's loop-end rule.
 
 Halting follows ``docs/architecture.md`` (and ``golden/iss.py``): HALT and the stack faults stop
 issue after their instruction (whose other slots act); ABORT (the cycle after the host's write),
@@ -110,6 +113,7 @@ class Sequencer(wiring.Component):
             "r_li": Out(16),
             "r_insn": Out(LAYOUT),
             "issue": Out(1),
+            "i_valid": Out(1),
             "i_pc": Out(17),
             "i_li": Out(16),
             "i_insn": Out(LAYOUT),
@@ -147,6 +151,9 @@ class Sequencer(wiring.Component):
         i_valid, i_pc, i_li = Signal(name="i_valid"), Signal(17, name="i_pc"), Signal(16, name="i_li")
         i_word = Signal(LAYOUT, name="i_word")
         i_lovf = Signal(name="i_loop_overflow")
+        # oor = i_valid & (i_pc >= depth), registered: loaded beside i_valid and i_pc from the R
+        # stage's values (0 wherever i_valid is cleared), so no compare precedes the issue decision
+        i_oor = Signal(name="i_out_of_range")
         cycles = Signal(32, name="cycles")
         pending = Signal(7, name="pending")
         done = Signal(name="done")
@@ -159,14 +166,14 @@ class Sequencer(wiring.Component):
             d_insn.eq(self.fetch_data),
             self.d_insn.eq(d_insn), self.d_valid.eq(d_valid), self.d_pc.eq(d_pc), self.d_li.eq(d_li),
             self.r_insn.eq(r_word), self.r_valid.eq(r_valid), self.r_pc.eq(r_pc), self.r_li.eq(r_li),
-            self.i_insn.eq(i_word), self.i_pc.eq(i_pc), self.i_li.eq(i_li),
+            self.i_insn.eq(i_word), self.i_valid.eq(i_valid), self.i_pc.eq(i_pc), self.i_li.eq(i_li),
             self.cycles.eq(cycles), self.done.eq(done), self.halt_reason.eq(halt_reason),
             self.halt_pc.eq(halt_pc),
         ]
         c.__dict__.update(state=state, running=running, f_pc=f_pc, d_valid=d_valid, d_pc=d_pc, d_li=d_li,
                           r_valid=r_valid, r_pc=r_pc, r_li=r_li, r_word=r_word, r_lovf=r_lovf, r_pushed=r_pushed,
-                          i_valid=i_valid, i_pc=i_pc, i_li=i_li, i_word=i_word, i_lovf=i_lovf, cycles=cycles,
-                          pending=pending, done=done, halt_reason=halt_reason, halt_pc=halt_pc,
+                          i_valid=i_valid, i_pc=i_pc, i_li=i_li, i_word=i_word, i_lovf=i_lovf, i_oor=i_oor,
+                          cycles=cycles, pending=pending, done=done, halt_reason=halt_reason, halt_pc=halt_pc,
                           abort_req=abort_req, d_insn=d_insn)
 
     @staticmethod
@@ -201,8 +208,7 @@ class Sequencer(wiring.Component):
         # limit_hit = (cycle_limit != 0) & (cycles >= cycle_limit), registered: computed from the
         # next values of both (see the cycle counter below), so the issue signal starts at flip-flops
         limit_hit = Signal(name="limit_hit")
-        oor = Signal()
-        m.d.comb += oor.eq(c.i_valid & (c.i_pc >= self.depth))
+        oor = c.i_oor
         next_pc = Signal(17, name="next_issue_pc")     # the instruction that would issue next
         m.d.comb += next_pc.eq(Mux(c.i_valid, c.i_pc, Mux(c.r_valid, c.r_pc, Mux(c.d_valid, c.d_pc, c.f_pc))))
         stop_noissue = Signal()
@@ -307,7 +313,7 @@ class Sequencer(wiring.Component):
     def _start(self, m, c):
         """START: run from START_PC with empty pipeline and stacks."""
         m.d.sync += [c.state.eq(State.RUN), c.f_pc.eq(self.start_pc), c.d_valid.eq(0), c.r_valid.eq(0),
-                     c.i_valid.eq(0),
+                     c.i_valid.eq(0), c.i_oor.eq(0),
                      c.pending.eq(0), c.done.eq(0), c.halt_reason.eq(HaltReason.NONE),
                      c.halt_pc.eq(0), c.abort_req.eq(0)]
         for k in range(isa.LOOP_DEPTH):
@@ -319,7 +325,7 @@ class Sequencer(wiring.Component):
     def _halt(m, c):
         """Stop issuing: the halt reason and PC, then drain."""
         m.d.sync += [c.state.eq(State.DRAIN), c.d_valid.eq(0), c.r_valid.eq(0), c.i_valid.eq(0),
-                     c.abort_req.eq(0)]
+                     c.i_oor.eq(0), c.abort_req.eq(0)]
         with m.If(c.abort_req):
             m.d.sync += [c.halt_reason.eq(HaltReason.ABORT), c.halt_pc.eq(c.next_pc)]
         with m.Elif(c.limit_hit):
@@ -347,19 +353,18 @@ class Sequencer(wiring.Component):
         """A taken BR/CALL/RET: kill F, D and R, fetch the target; a LOOP killed in R pops the
         entry it pushed in D (the loop stack has not moved since: the push cycle's fetch saw only
         that entry, and this cycle does not advance)."""
-        m.d.sync += [c.f_pc.eq(c.target), c.d_valid.eq(0), c.r_valid.eq(0), c.i_valid.eq(0)]
+        m.d.sync += [c.f_pc.eq(c.target), c.d_valid.eq(0), c.r_valid.eq(0), c.i_valid.eq(0), c.i_oor.eq(0)]
         with m.If(c.r_valid & c.r_pushed):
             _pop(m, c.lstack)
 
-    @staticmethod
-    def _advance(m, c):
+    def _advance(self, m, c):
         """No redirect: the pipeline moves one stage and the loop stack follows the fetch."""
         lstack, LD, hit, last, new = c.lstack, isa.LOOP_DEPTH, c.hit, c.last, c.new
         m.d.sync += [c.f_pc.eq(c.next_f), c.d_valid.eq(1), c.d_pc.eq(c.f_pc), c.d_li.eq(c.f_li),
                      c.r_valid.eq(c.d_valid), c.r_pc.eq(c.d_pc), c.r_li.eq(c.d_li), c.r_word.eq(c.d_insn),
                      c.r_lovf.eq(c.d_loop & c.l_full), c.r_pushed.eq(c.push & ~(hit & last)),
                      c.i_valid.eq(c.r_valid), c.i_pc.eq(c.r_pc), c.i_li.eq(c.r_li), c.i_word.eq(c.r_word),
-                     c.i_lovf.eq(c.r_lovf)]
+                     c.i_lovf.eq(c.r_lovf), c.i_oor.eq(c.r_valid & (c.r_pc >= self.depth))]
         with m.If(c.push):
             with m.If(~(hit & last)):
                 m.d.sync += lstack[0].eq(new)

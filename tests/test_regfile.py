@@ -67,3 +67,65 @@ def test_random_traffic_matches_the_model(banks):
 def test_bank_kind_is_checked():
     with pytest.raises(ValueError, match=r"^register-file banks must be one of lutram, bram, not 'flops'$"):
         RegFile(WIDTH, N_READ, N_WRITE, banks="flops")
+
+
+def _early_reference(traffic, nregs):
+    """Per cycle, the expected rd_data (in R) when the R cycle's write-through takes the ``early``
+    writes: the registers at the start of R (the ``wr`` writes of the cycles before), then R's
+    ``early`` writes on top, the highest port winning."""
+    regs = [0] * nregs
+    expect = [None]
+    for t, (writes, early, _addrs) in enumerate(traffic):
+        if t:
+            seen = list(regs)
+            for en, addr, data in early:
+                if en:
+                    seen[addr] = data
+            expect.append([seen[a] for a in traffic[t - 1][2]])
+        for en, addr, data in writes:
+            if en:
+                regs[addr] = data
+    return expect
+
+
+@pytest.mark.parametrize("banks", isa.REGFILE_BANK_KINDS)
+def test_early_port_feeds_only_the_write_through(banks):
+    """A port in ``early`` (the core's port A): its ``wt_*`` write is what the R cycle's reads see,
+    its ``wr_*`` write what the banks and the LVT keep; in every third cycle the two differ."""
+    nregs, port = isa.NUM_FREGS, N_WRITE - 2
+    rf = RegFile(WIDTH, N_READ, N_WRITE, banks=banks, early=(port,))
+    rng = random.Random(11)
+    plain = _traffic(rng, 600, nregs)
+    traffic = []
+    for t, (writes, addrs) in enumerate(plain):
+        early = list(writes)
+        if t % 3 == 0 and t:                       # aimed at a register read in R this cycle
+            early[port] = (rng.random() < 0.7, rng.choice(plain[t - 1][1]), rng.randrange(1 << WIDTH))
+        traffic.append((writes, early, addrs))
+    expect = _early_reference(traffic, nregs)
+    got = []
+
+    async def bench(ctx):
+        for writes, early, addrs in traffic:
+            for p, (en, addr, data) in enumerate(writes):
+                ctx.set(rf.wr_en[p], en)
+                ctx.set(rf.wr_addr[p], addr)
+                ctx.set(rf.wr_data[p], data)
+            for p, (en, addr, data) in enumerate(early):
+                if p == port:
+                    ctx.set(rf.wt_en[p], en)
+                    ctx.set(rf.wt_addr[p], addr)
+                    ctx.set(rf.wt_data[p], data)
+            for k, addr in enumerate(addrs):
+                ctx.set(rf.rd_addr[k], addr)
+            got.append([ctx.get(rf.rd_data[k]) for k in range(N_READ)])
+            await ctx.tick()
+
+    sim = Simulator(rf)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+    mismatches = [(t, got[t], expect[t]) for t in range(1, len(traffic)) if got[t] != expect[t]]
+    assert not mismatches, mismatches[:3]
+    differ = sum(1 for w, e, _ in traffic if w[port] != e[port] and (w[port][0] or e[port][0]))
+    assert differ > 100, differ
