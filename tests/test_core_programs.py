@@ -47,6 +47,10 @@ def st(r, off, ar=0, mode=AddrMode.DIRECT, **kw):
 
 LOADS = [W(**ld(1, 0)), W(**ld(2, 1)), W(**ld(3, 2)), W(**ld(4, 3)), NOP]
 LAT = {u: isa.latency(u) for u in isa.UNITS}
+FSGN_CHAIN = [W(a_op=AOp.NEG, a_d=5, a_s1=1), W(a_op=AOp.ABS, a_d=6, a_s1=5), W(a_op=AOp.NEG, a_d=7, a_s1=6),
+              W(a_op=AOp.CPSGN, a_d=8, a_s1=7, a_s2=4), W(a_op=AOp.MOV, a_d=9, a_s1=8), W(a_op=AOp.NEG, a_d=10, a_s1=9)]
+# CYCLE_LIMIT runs that stop the fsgn chain at each of its words (and just before and after it)
+FSGN_LIMITS = range(isa.PIPELINE_FILL + len(LOADS), isa.PIPELINE_FILL + len(LOADS) + len(FSGN_CHAIN) + 2)
 
 
 def land_together(ops):
@@ -160,6 +164,8 @@ PROGRAMS = {
                          NOP, NOP, NOP, HALT],
     "flags": LOADS + [W(x_op=XOp.DIV, x_d=5, x_s1=1, x_s2=0), W(m_op=MOp.MUL, m_d=6, m_s1=3, m_s2=3, m_rm=3),
                       W(a_op=AOp.SUB, a_d=7, a_s1=1, a_s2=1, a_rm=3), W(a_op=AOp.CLT, a_s1=1, a_s2=0), HALT],
+    # a chain of zero-latency (fsgn) results, each read by the next word (in R when it is written)
+    "fsgn_chain": LOADS + FSGN_CHAIN + [HALT],
     # running off the end of microcode memory
     "pc_range": [NOP] * 16,
     "pc_range_branch": [W(sq_op=SeqOp.BR, sq_target=40)],
@@ -181,7 +187,7 @@ RUNS = [(name, {}) for name in PROGRAMS] + [
     ("loop1", {"start_pc": 0xFFFF}),      # start outside microcode memory
     ("halt_in_flight", {"cycle_limit": 6}),
     ("flags", {"rounding": RoundingMode.RDN}),
-]
+] + [("fsgn_chain", {"cycle_limit": n}) for n in FSGN_LIMITS]
 
 
 def _image(name):
@@ -219,3 +225,16 @@ def test_halt_reasons_covered(results):
     seen = {r.halt_reason for r in refs}
     assert seen >= {HaltReason.HALT, HaltReason.CALL_OVERFLOW, HaltReason.RET_UNDERFLOW, HaltReason.LOOP_OVERFLOW,
                     HaltReason.PC_RANGE, HaltReason.CYCLE_LIMIT}
+
+
+def test_cycle_limit_stops_the_fsgn_chain_at_each_word(results):
+    """The fsgn_chain runs halt with the word in I being each fsgn word in turn (not written: its
+    register still 0) while the word in R reads it."""
+    refs, _ = results
+    runs = [refs[k] for k, (n, kw) in enumerate(RUNS) if n == "fsgn_chain" and "cycle_limit" in kw]
+    first = len(LOADS)
+    stopped = {r.halt_pc for r in runs if r.halt_reason == HaltReason.CYCLE_LIMIT}
+    assert stopped >= set(range(first, first + len(FSGN_CHAIN))), sorted(stopped)
+    for r in runs:
+        if first <= r.halt_pc < first + len(FSGN_CHAIN):
+            assert r.fregs[5 + r.halt_pc - first] == 0
