@@ -42,16 +42,25 @@ def test_random_traffic_matches_the_model(banks):
     rf = RegFile(WIDTH, N_READ, N_WRITE, banks=banks)
     traffic = _traffic(random.Random(10), 600, nregs)
     expect = _reference(traffic, nregs)
+    _check(_simulate(rf, [_inputs(rf, writes, addrs) for writes, addrs in traffic]), expect)
+
+
+def _inputs(rf, writes, addrs, wports=None):
+    """One cycle's input values: ``writes`` on the write ports (``wports``: rf.wr_* by default) and
+    ``addrs`` on the read addresses."""
+    en, addr, data = wports or (rf.wr_en, rf.wr_addr, rf.wr_data)
+    out = [(port[p], v) for p, w in enumerate(writes) if w is not None for port, v in zip((en, addr, data), w)]
+    return out + list(zip(rf.rd_addr, addrs))
+
+
+def _simulate(rf, cycles):
+    """The read ports' values in each cycle of ``cycles`` (lists of (signal, value))."""
     got = []
 
     async def bench(ctx):
-        for writes, addrs in traffic:
-            for p, (en, addr, data) in enumerate(writes):
-                ctx.set(rf.wr_en[p], en)
-                ctx.set(rf.wr_addr[p], addr)
-                ctx.set(rf.wr_data[p], data)
-            for k, addr in enumerate(addrs):
-                ctx.set(rf.rd_addr[k], addr)
+        for inputs in cycles:
+            for sig, value in inputs:
+                ctx.set(sig, value)
             got.append([ctx.get(rf.rd_data[k]) for k in range(N_READ)])
             await ctx.tick()
 
@@ -59,8 +68,12 @@ def test_random_traffic_matches_the_model(banks):
     sim.add_clock(1e-6)
     sim.add_testbench(bench)
     sim.run()
-    # got[t] is read in cycle t: the R cycle of the addresses presented in cycle t - 1
-    mismatches = [(t, got[t], expect[t]) for t in range(1, len(traffic)) if got[t] != expect[t]]
+    return got
+
+
+def _check(got, expect):
+    """got[t] is read in cycle t: the R cycle of the addresses presented in cycle t - 1."""
+    mismatches = [(t, got[t], expect[t]) for t in range(1, len(expect)) if got[t] != expect[t]]
     assert not mismatches, mismatches[:3]
 
 
@@ -103,29 +116,8 @@ def test_early_port_feeds_only_the_write_through(banks):
             early[port] = (rng.random() < 0.7, rng.choice(plain[t - 1][1]), rng.randrange(1 << WIDTH))
         traffic.append((writes, early, addrs))
     expect = _early_reference(traffic, nregs)
-    got = []
-
-    async def bench(ctx):
-        for writes, early, addrs in traffic:
-            for p, (en, addr, data) in enumerate(writes):
-                ctx.set(rf.wr_en[p], en)
-                ctx.set(rf.wr_addr[p], addr)
-                ctx.set(rf.wr_data[p], data)
-            for p, (en, addr, data) in enumerate(early):
-                if p == port:
-                    ctx.set(rf.wt_en[p], en)
-                    ctx.set(rf.wt_addr[p], addr)
-                    ctx.set(rf.wt_data[p], data)
-            for k, addr in enumerate(addrs):
-                ctx.set(rf.rd_addr[k], addr)
-            got.append([ctx.get(rf.rd_data[k]) for k in range(N_READ)])
-            await ctx.tick()
-
-    sim = Simulator(rf)
-    sim.add_clock(1e-6)
-    sim.add_testbench(bench)
-    sim.run()
-    mismatches = [(t, got[t], expect[t]) for t in range(1, len(traffic)) if got[t] != expect[t]]
-    assert not mismatches, mismatches[:3]
+    wt = (rf.wt_en, rf.wt_addr, rf.wt_data)
+    _check(_simulate(rf, [_inputs(rf, writes, addrs) + _inputs(rf, [None] * port + [early[port]], (), wt)
+                          for writes, early, addrs in traffic]), expect)
     differ = sum(1 for w, e, _ in traffic if w[port] != e[port] and (w[port][0] or e[port][0]))
     assert differ > 100, differ
