@@ -408,31 +408,52 @@ class Cordic(wiring.Component):
         m.d.comb += at_e.eq(Mux(at_tiny, -F + s["d"], -F))
         return at_mag, at_e
 
+    def _exp_consts(self, esc):
+        """``emin + 1 - esc`` and that minus ``p + 2``: with the bit length ``bl`` of the magnitude
+        (``e = esc + bl - 1``), ``e < emin`` is ``bl < k``, ``emin - e`` is ``k - bl``, and
+        ``emin - e > p + 2`` is ``bl < k2`` -- comparisons of ``bl`` that run side by side."""
+        k = self.P.emin + 1 - esc
+        return k, k - (self.fmt.precision + 2)
+
+    def _subnormal_shift(self, m, bl, k, k2, tag):
+        """P2's subnormal right shift from the bit length alone: ``sub`` (e < emin) and the clamped
+        distance ``min(emin - e, p + 2)`` (0 unless ``sub``), formed in P1 and registered."""
+        p = self.fmt.precision
+        ds = Signal(range(p + 3), name=f"{tag}_ds")
+        sub = Signal(name=f"{tag}_sub")
+        nb = len(ds)
+        # 1 <= emin - e <= p + 2 when sub and not clamped: its low bits are those of k - bl
+        near = Signal(nb, name=f"{tag}_dnl")
+        m.d.comb += [sub.eq(bl < k), near.eq(k[:nb] - bl[:nb])]
+        m.d.comb += ds.eq(Mux(sub, Mux(bl < k2, p + 2, near), 0))
+        return sub, ds
+
     def _stage_p1(self, m, s):
         W = self.P.W
         (sin_mag, sin_e, sin_sign), (cos_mag, cos_e, cos_sign) = self._sincos_results(m, s)
         at_mag, at_e = self._atan2_result(m, s)
         r1_mag = Mux(s["is_at"], at_mag, Mux(s["is_cos"], cos_mag, sin_mag))
-        r1_e = Mux(s["is_at"], at_e, Mux(s["is_cos"], cos_e, sin_e))
+        r1_e = Signal(ESC, name="r1_esc")
+        m.d.comb += r1_e.eq(Mux(s["is_at"], at_e, Mux(s["is_cos"], cos_e, sin_e)))
         r1_s = Mux(s["is_at"], s["sa"], Mux(s["is_cos"], cos_sign, sin_sign))
         keep = self._keep(s)
-        sel = (("r1", r1_mag, r1_e, r1_s), ("r2", cos_mag, cos_e, cos_sign))
+        sel = (("r1", r1_mag, r1_e, r1_s, *self._exp_consts(r1_e)),
+               ("r2", cos_mag, cos_e, cos_sign, *self._exp_consts(cos_e)))
+        names = ("m", "e", "s", "k", "k2")
         if self.split_p1:
-            s = self._stage(dict(keep, **{f"{t}_{k}": v for t, *vals in sel for k, v in zip(("m", "e", "s"), vals)}))
+            s = self._stage(dict(keep, **{f"{t}_{k}": v for t, *vals in sel for k, v in zip(names, vals)}))
             keep = self._keep(s)
-            sel = tuple((t, s[f"{t}_m"], s[f"{t}_e"], s[f"{t}_s"]) for t in ("r1", "r2"))
+            sel = tuple((t, *(s[f"{t}_{k}"] for k in names)) for t in ("r1", "r2"))
         post = {}
-        for tag, mag, esc, sg in sel:
+        for tag, mag, esc, sg, k, k2 in sel:
             bl = _bitlen(m, mag)
             lz = Signal(range(W + 1), name=f"{tag}_lz")
             m.d.comb += lz.eq(W - bl)
             e = Signal(ESC, name=f"{tag}_e")
             m.d.comb += e.eq(esc + bl - 1)
-            # emin - e, beside e (one adder after the bit length), for P2's subnormal shift
-            dn = Signal(ESC, name=f"{tag}_dn")
-            m.d.comb += dn.eq((self.P.emin + 1 - esc) - bl)
-            post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_e": e, f"{tag}_dn": dn, f"{tag}_s": sg,
-                         f"{tag}_z": mag == 0})
+            sub, ds = self._subnormal_shift(m, bl, k, k2, tag)
+            post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_e": e, f"{tag}_sub": sub, f"{tag}_ds": ds,
+                         f"{tag}_s": sg, f"{tag}_z": mag == 0})
         return self._stage(dict(keep, **post))
 
     # ---- P2: normalise, sticky, tininess, subnormal shift --------------------------------------
@@ -444,17 +465,14 @@ class Cordic(wiring.Component):
             m.d.comb += norm.eq(s[f"{tag}_mag"] << s[f"{tag}_lz"])
             m_ext = norm[W - 1 - p:W]
             sticky = norm[:W - 1 - p] != 0
-            e = s[f"{tag}_e"]
-            tiny = (e < P.emin) & ~((e == P.emin - 1) & (m_ext[1:] == (1 << p) - 1) & m_ext[0])
-            sub = e < P.emin
-            dsv = Signal(range(p + 3), name=f"{tag}_ds")
-            diff = s[f"{tag}_dn"]             # emin - e, from P1
-            m.d.comb += dsv.eq(Mux(sub, Mux(diff > p + 2, p + 2, diff), 0))
+            sub, dsv = s[f"{tag}_sub"], s[f"{tag}_ds"]     # from P1: e < emin, min(emin - e, p + 2)
+            # tiny unless e = emin - 1 (dsv = 1) and the significand rounds up to 2^emin
+            tiny = sub & ~((dsv == 1) & (m_ext[1:] == (1 << p) - 1) & m_ext[0])
             m2 = Signal(p + 1, name=f"{tag}_m2")
             m.d.comb += m2.eq(m_ext >> dsv)
             lost = Signal(p + 1, name=f"{tag}_lost")    # the bits below the shift: a thermometer mask
             m.d.comb += lost.eq(m_ext & Cat(*(dsv > i for i in range(p + 1))))
-            fields, zeros = self._exponent_fields(m, e, tag)
+            fields, zeros = self._exponent_fields(m, s[f"{tag}_e"], tag)
             post.update({f"{tag}_m": m2, f"{tag}_st": sticky | (lost != 0), f"{tag}_sub": sub,
                          f"{tag}_tiny": tiny, f"{tag}_ef": fields, f"{tag}_efz": zeros, f"{tag}_s": s[f"{tag}_s"],
                          f"{tag}_z": s[f"{tag}_z"]})
