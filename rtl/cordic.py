@@ -4,16 +4,17 @@
 and flags are described there and in ``docs/cordic.md``).  Pipeline (one register after each):
 
 ====  =========================================================================================
-A     unpack and classify both operands, IEEE/C99 special results, 2/pi window offset
-B     2/pi window (a shifted constant), normalise atan2 operands (subnormals)
+A     unpack and classify both operands, 2/pi window offset
+B     2/pi window (a shifted constant), normalise atan2 operands (subnormals), IEEE/C99 special
+      results (from A's registered classes)
 C     significand x window (partial products of at most PP_BITS window bits: 6 in binary32, 11 in
       binary64); atan2 exponent difference and tiny test
 D     sum of the partial products = |x| 2/pi mod 4; align atan2 operands
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
 F     normalise t; choose the datapath mode and x0, y0, z0
 C1..  N/2 CORDIC stages, two iterations each (constant shifts, per-mode angle table)
-P1    select magnitudes per quadrant/op, leading-zero count (split in two -- magnitudes, then the
-      bit length -- when the latency leaves a cycle for it)
+P1    select magnitudes per quadrant/op, leading-zero count, exponent, subnormal shift distance
+      (split in two -- magnitudes, then the bit length -- when the latency leaves a cycle for it)
 P2    normalise, sticky, tininess, subnormal shift
 P3    round to nearest even, pack, flush (fast mode), special-case override
 ====  =========================================================================================
@@ -205,7 +206,7 @@ class Cordic(wiring.Component):
     def _sincos_specials(self, m, ua):
         """IEEE/C99 results of sin and cos for NaN, infinity, zero and tiny x."""
         P, w, NX, UF, NV = self.P, self.fmt.width, g.NX, g.UF, g.NV
-        sa, ea, _, a_nan, a_snan, a_inf, a_zero, a_sub = ua
+        sa, ea, fa, a_nan, a_snan, a_inf, a_zero, a_sub = ua
         qnan, one = self.fmt.default_nan, P.ONE
         tiny_x = ea < (P.bias - P.T)
         sc_sp = Signal(name="sc_special")
@@ -219,7 +220,7 @@ class Cordic(wiring.Component):
         with m.Elif(a_zero):
             m.d.comb += [sc_sp.eq(1), s_bits.eq(Cat(Const(0, w - 1), sa)), c_bits.eq(one)]
         with m.Elif(tiny_x):
-            m.d.comb += [sc_sp.eq(1), s_bits.eq(self.i_a), c_bits.eq(one),
+            m.d.comb += [sc_sp.eq(1), s_bits.eq(Cat(fa, ea, sa)), c_bits.eq(one),
                          s_fl.eq(Mux(a_sub, NX | UF, NX)), c_fl.eq(NX)]
         return sc_sp, s_bits, s_fl, c_bits, c_fl
 
@@ -245,27 +246,35 @@ class Cordic(wiring.Component):
             m.d.comb += [at_sp.eq(1), at_bits.eq(Mux(sx, ysign | P.K_PI, ysign)), at_fl.eq(Mux(sx, NX, 0))]
         return at_sp, at_bits, at_fl
 
+    _CLASS = ("nan", "snan", "inf", "zero")      # the operand classes stage A registers for B
+
     def _stage_a(self, m):
         fmt, P = self.fmt, self.P
         fb, p = fmt.frac_bits, fmt.precision
         ua, ub = self._unpack(self.i_a), self._unpack(self.i_b)
-        sa, ea, fa, _, _, _, _, a_sub = ua
-        sb_, eb_, fb_, _, _, _, _, b_sub = ub
+        sa, ea, fa, *_, a_sub = ua
+        sb_, eb_, fb_, *_, b_sub = ub
         op = self.i_op
         is_at, is_cos, is_sc2 = op == isa.XOp.ATAN2, op == isa.XOp.COS, op == isa.XOp.SINCOS
-        sc_sp, s_bits, s_fl, c_bits, c_fl = self._sincos_specials(m, ua)
-        at_sp, at_bits, at_fl = self._atan2_specials(m, ua, ub)
-        special = Mux(is_at, at_sp, sc_sp)
-        sp_r1 = Mux(is_at, at_bits, Mux(is_cos, c_bits, s_bits))
-        sp_f1 = Mux(is_at, at_fl, Mux(is_cos, c_fl, Mux(is_sc2, s_fl | c_fl, s_fl)))
+        cls = {f"{t}_{c}": u[3 + i] for t, u in (("a", ua), ("b", ub)) for i, c in enumerate(self._CLASS)}
         # Payne-Hanek window offset lo = N2P - E - Ft - p - g, E = ea - bias - fb
         LOC = P.N2P + P.bias + fb - P.Ft - p - P.g
         lo = Signal((LOC + 1).bit_length(), name="lo")
         m.d.comb += lo.eq(LOC - ea)
         return self._stage(dict(valid=self.i_valid, is_at=is_at, is_cos=is_cos, is_sc2=is_sc2, ftz=self.i_ftz,
-                                special=special, sp_r1=sp_r1, sp_r2=c_bits, sp_f1=sp_f1,
-                                sa=sa, sx=sb_, lo=lo, M=Cat(fa, Const(1, 1)),
+                                sa=sa, sx=sb_, lo=lo, M=Cat(fa, Const(1, 1)), **cls,
                                 ea=ea, fa=fa, a_sub=a_sub, eb=eb_, fb=fb_, b_sub=b_sub))
+
+    def _specials(self, m, s):
+        """The special-case results (from stage A's registered operand classes): special, sp_r1,
+        sp_r2, sp_f1."""
+        ua, ub = ((s[sg], s[f"e{t}"], s[f"f{t}"], *(s[f"{t}_{c}"] for c in self._CLASS), s[f"{t}_sub"])
+                  for t, sg in (("a", "sa"), ("b", "sx")))
+        is_at, is_cos, is_sc2 = s["is_at"], s["is_cos"], s["is_sc2"]
+        sc_sp, s_bits, s_fl, c_bits, c_fl = self._sincos_specials(m, ua)
+        at_sp, at_bits, at_fl = self._atan2_specials(m, ua, ub)
+        return dict(special=Mux(is_at, at_sp, sc_sp), sp_r1=Mux(is_at, at_bits, Mux(is_cos, c_bits, s_bits)),
+                    sp_r2=c_bits, sp_f1=Mux(is_at, at_fl, Mux(is_cos, c_fl, Mux(is_sc2, s_fl | c_fl, s_fl))))
 
     # ---- B: 2/pi window, normalise atan2 operands ----------------------------------------------
     def _normalise_operand(self, m, e, f, sub):
@@ -288,7 +297,8 @@ class Cordic(wiring.Component):
         m.d.comb += win.eq((C2P >> s["lo"])[:P.Lw])
         ey, my = self._normalise_operand(m, s["ea"], s["fa"], s["a_sub"])
         ex, mx = self._normalise_operand(m, s["eb"], s["fb"], s["b_sub"])
-        return self._stage(dict(self._keep(s), M=s["M"], win=win, ey=ey, my=my, ex=ex, mx=mx))
+        return self._stage(dict(self._keep(dict(s, **self._specials(m, s))), M=s["M"], win=win, ey=ey, my=my,
+                                ex=ex, mx=mx))
 
     # ---- C: partial products of the reduction; atan2 exponent difference ----------------------
     def _window_parts(self):
