@@ -468,7 +468,7 @@ class Cordic(wiring.Component):
 
     # ---- P2: normalise, sticky, tininess, subnormal shift --------------------------------------
     def _stage_p2(self, m, s):
-        P, W, p = self.P, self.P.W, self.fmt.precision
+        W, p = self.P.W, self.fmt.precision
         post = {}
         for tag in ("r1", "r2"):
             norm = Signal(W, name=f"{tag}_norm")
