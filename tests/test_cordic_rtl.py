@@ -230,6 +230,24 @@ def test_amaranth_sim_specials_binary32():
             assert r2 == e2, c
 
 
+def test_amaranth_sim_underflow_boundary_binary32():
+    """atan2(y, x) ~ y/x around the smallest normal, both ftz modes: subnormal results (P1's
+    subnormal shift distance from 1 up, UF) and results at 2^emin (no UF)."""
+    fmt = isa.BINARY32
+    min_normal = 1 << fmt.frac_bits
+    cases = [(XOp.ATAN2, y, x, ftz) for ftz in (0, 1) for y in range(min_normal - 8, min_normal + 2)
+             for x in range(fmt.bias << fmt.frac_bits, (fmt.bias << fmt.frac_bits) - 16, -1)]
+    exp = [expected(fmt, c) for c in cases]
+    uf = int(isa.Flag.UF)
+    kinds = {(e1 & ~fmt.sign_bit == min_normal and not ef & uf, e1 & ~fmt.sign_bit < min_normal and bool(ef & uf))
+             for (_op, _y, _x, ftz), (e1, _e2, ef) in zip(cases, exp) if not ftz}
+    assert {(True, False), (False, True)} <= kinds     # both sides of the boundary are exercised
+    _lat, outs = _simulate(fmt, cases)
+    assert len(outs) == len(cases)
+    for (_t, r1, _r2, fl), c, (e1, _e2, ef) in zip(outs, cases, exp):
+        assert (r1, fl) == (e1, ef), c
+
+
 # --------------------------------------------------------------------------------------------
 # Verilator
 # --------------------------------------------------------------------------------------------
