@@ -1,6 +1,6 @@
 """RTL CORDIC unit (rtl/cordic.py) against the golden model (golden/cordic.py), bit for bit.
 
-Cost (2 shared cores): the Amaranth-simulator tests take ~20 s.  ``slow``: the Verilator lint
+Cost (2 shared cores): the Amaranth-simulator tests take ~30 s.  ``slow``: the Verilator lint
 ~10 s (binary32) / ~40 s (binary64), mostly the Verilog conversion (shared with the equivalence
 run of the same process).  The Verilator equivalence runs
 (``slow``) build each format once (~1 min / ~2.5 min, cached in ~/.cache/rap by content) and then
