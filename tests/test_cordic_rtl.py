@@ -1,8 +1,9 @@
 """RTL CORDIC unit (rtl/cordic.py) against the golden model (golden/cordic.py), bit for bit.
 
-Cost (2 shared cores): the Amaranth-simulator tests take ~20 s.  ``slow``: the Verilator lint
+Cost (2 shared cores): the Amaranth-simulator tests take ~30 s.  ``slow``: the Verilator lint
 ~10 s (binary32) / ~40 s (binary64), mostly the Verilog conversion (cached on disk and shared
-with the equivalence runs and tests/test_vectors_cordic.py through ``rtl.fpu.engines``).  The Verilator equivalence runs
+with the equivalence runs and tests/test_vectors_cordic.py through ``rtl.fpu.engines``).  The
+Verilator equivalence runs
 (``slow``) build each format once (~1 min / ~2.5 min, cached in ~/.cache/rap by content) and then
 stream 100,000 inputs per function and format: ~40 s per format with the build cached, most of
 it golden-model time.
@@ -228,6 +229,24 @@ def test_amaranth_sim_specials_binary32():
         assert (r1, fl) == (e1, ef), c
         if e2 is not None:
             assert r2 == e2, c
+
+
+def test_amaranth_sim_underflow_boundary_binary32():
+    """atan2(y, x) ~ y/x around the smallest normal, both ftz modes: subnormal results (P1's
+    subnormal shift distance from 1 up, UF) and results at 2^emin (no UF)."""
+    fmt = isa.BINARY32
+    min_normal = 1 << fmt.frac_bits
+    cases = [(XOp.ATAN2, y, x, ftz) for ftz in (0, 1) for y in range(min_normal - 8, min_normal + 2)
+             for x in range(fmt.bias << fmt.frac_bits, (fmt.bias << fmt.frac_bits) - 16, -1)]
+    exp = [expected(fmt, c) for c in cases]
+    uf = int(isa.Flag.UF)
+    kinds = {(e1 & ~fmt.sign_bit == min_normal and not ef & uf, e1 & ~fmt.sign_bit < min_normal and bool(ef & uf))
+             for (_op, _y, _x, ftz), (e1, _e2, ef) in zip(cases, exp) if not ftz}
+    assert {(True, False), (False, True)} <= kinds     # both sides of the boundary are exercised
+    _lat, outs = _simulate(fmt, cases)
+    assert len(outs) == len(cases)
+    for (_t, r1, _r2, fl), c, (e1, _e2, ef) in zip(outs, cases, exp):
+        assert (r1, fl) == (e1, ef), c
 
 
 # --------------------------------------------------------------------------------------------
