@@ -159,10 +159,10 @@ def test_amaranth_sim_back_to_back(monkeypatch, fmt):
             assert r2 == e2, (c, hex(r2), hex(e2))
 
 
-@pytest.mark.parametrize("extra", [1, 2])
+@pytest.mark.parametrize("extra", [0, 1, 2])
 def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra):
-    """One cycle more than the datapath minimum splits stage P1; more adds delay registers: exact
-    latency and golden bits either way."""
+    """At the datapath minimum P1 is one stage; one cycle more splits it; more adds delay
+    registers: exact latency and golden bits each way."""
     import dataclasses
     fmt = isa.BINARY32
     base = Cordic(fmt)
