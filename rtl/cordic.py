@@ -137,7 +137,20 @@ class Cordic(wiring.Component):
             # fan-out before the carry chains: 90.3 MHz in the one-group probe, docs/fpga.md)
             x, y, z = (Mux(neg, x + ys, x - ys)[:W].as_signed(), Mux(neg, y - xs, y + xs)[:W].as_signed(),
                        Mux(neg, z + ang, z - ang)[:W].as_signed())
+            if len(groups) > 1:
+                x, y, z = self._named(m, i, x=x, y=y, z=z)
         return x, y, z
+
+    def _named(self, m, i, **values):
+        """A folded stage's iteration results as signals: an expression with a multiplexed shift
+        (``Array``) in it would otherwise be copied into every shift of the next iteration (the
+        binary64 CORDIC's RTLIL grew to 23 MB); the same logic, named once."""
+        out = []
+        for k, v in values.items():
+            sig = Signal(signed(self.P.W), name=f"cd{self._ngroup}_{k}{i}")
+            m.d.comb += sig.eq(v)
+            out.append(sig)
+        return out
 
     def _iterations(self, m, s, meta, stage):
         """The N CORDIC iterations, IPC per cycle, on ``self.stages`` physical stages that each run
