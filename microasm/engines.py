@@ -138,16 +138,17 @@ def _run_amaranth(image, *, rounding, ftz, cycle_limit, start_pc, vcd, max_cycle
     return run_batch_amaranth([job], vcd=vcd, max_cycles=max_cycles)[0]
 
 
-def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None):
+def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None, gated=False):
     """Run ``jobs`` on the Amaranth simulator, one simulation per configuration; the core is
     reset between programs and only memory lanes that differ from what the memories hold are
-    written (a fresh simulation starts with zeroed memories)."""
+    written (a fresh simulation starts with zeroed memories).  ``gated``: the core with the gated
+    unit clocks of the Verilator model (``rtl.core.gateable_units``), to test them here."""
     import time
 
     from amaranth.hdl import ClockDomain, Module
     from amaranth.sim import Simulator
 
-    from rtl.core import RAP
+    from rtl.core import RAP, gateable_units
     jobs = [j if isinstance(j, HarnessJob) else HarnessJob(j) for j in jobs]
     if vcd is not None and len(jobs) != 1:
         raise ValueError("run_batch_amaranth: vcd needs exactly one job")
@@ -158,7 +159,7 @@ def run_batch_amaranth(jobs, vcd=None, max_cycles=DEFAULT_MAX_CYCLES, stats=None
     for (fname, ud, dd), idx in _groups(jobs).items():
         fmt = isa.FORMATS[fname]
         lanes = fmt.width // 32
-        dut = RAP(fmt, ucode_depth=ud, dmem_depth=dd)
+        dut = RAP(fmt, ucode_depth=ud, dmem_depth=dd, gated_units=gateable_units(fmt) if gated else ())
         top = Module()
         top.domains.sync = cd = ClockDomain("sync")
         top.submodules.rap = dut
@@ -342,17 +343,20 @@ _VERILOG_CACHE = {}
 
 
 def sim_top(fmt, ucode_depth, dmem_depth):
-    """The RAP wrapped for the C++ harness: the same ports, but the reset input ``rst_req`` goes
-    through a flip-flop first.  Amaranth folds a domain's reset into every next-state expression,
-    so a reset that is a primary input would make Verilator re-evaluate all next-state logic on
-    every ``eval()`` (its input-combinational phase); through a register it runs once per edge."""
+    """The RAP wrapped for the C++ harness: the same ports, but the reset input ``rst_req`` and
+    the bus inputs go through a flip-flop first (``rtl/sim/rap_bus.h`` drives them a cycle ahead).
+    Logic that depends combinationally on a primary input (Amaranth folds a domain's reset into
+    every next-state expression; the sequencer takes START and the CSR writes from the bus) is
+    evaluated again by Verilator at every ``eval()``, both clock edges (its input-combinational
+    phase); behind a register it runs once per edge.  The units whose clock may be gated
+    (:func:`rtl.core.gateable_units`) are gated: an idle pipeline is not evaluated."""
     from amaranth.hdl import ClockDomain, ClockSignal, Elaboratable, Module, Signal
 
-    from rtl.core import RAP
+    from rtl.core import RAP, gateable_units
 
     class SimTop(Elaboratable):
         def __init__(self):
-            self.rap = RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth)
+            self.rap = RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth, gated_units=gateable_units(fmt))
             self.rst_req = Signal()
             self.raw = ClockDomain("raw", reset_less=True)
 
@@ -363,24 +367,29 @@ def sim_top(fmt, ucode_depth, dmem_depth):
             rst_q = Signal(init=1)
             m.d.raw += rst_q.eq(self.rst_req)
             m.d.comb += [sync.clk.eq(ClockSignal("raw")), sync.rst.eq(rst_q)]
+            m.d.raw += [getattr(self.rap, n).eq(p) for n, p in self.bus_in.items()]
             m.submodules.rap = self.rap
             return m
 
     top = SimTop()
     r = top.rap
-    ports = [top.raw.clk, top.rst_req, r.bus_addr, r.bus_wdata, r.bus_we, r.bus_re, r.bus_rdata, r.done]
+    top.bus_in = {n: Signal.like(getattr(r, n), name=n) for n in ("bus_addr", "bus_wdata", "bus_we", "bus_re")}
+    ports = [top.raw.clk, top.rst_req, *top.bus_in.values(), r.bus_rdata, r.done]
     return top, ports
 
 
 def _rtl_hash():
-    """SHA-256 of every RTL source file (and the Amaranth version): the key of converted Verilog."""
+    """SHA-256 of every RTL source file, of :func:`sim_top` (the harness wrapper lives here) and
+    the Amaranth version: the key of converted Verilog."""
     import hashlib
+    import inspect
 
     import amaranth
     h = hashlib.sha256(amaranth.__version__.encode())
     root = _rtl_root()
     for path in sorted(root.rglob("*.py")):
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    h.update(inspect.getsource(sim_top).encode())
     return h.hexdigest()[:24]
 
 

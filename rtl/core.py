@@ -18,7 +18,19 @@ calls, halt, cycle counter), :class:`rtl.addralu.AddressALU`, :class:`rtl.regfil
 
 import importlib
 
-from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, Value
+from amaranth.hdl import (
+    Array,
+    Cat,
+    ClockDomain,
+    ClockSignal,
+    Const,
+    DomainRenamer,
+    Module,
+    Mux,
+    ResetSignal,
+    Signal,
+    Value,
+)
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -81,11 +93,39 @@ def available_units():
 
 def _delay(m, value, n, name):
     """``value`` delayed by ``n`` register stages (``n`` = 0: the value itself)."""
+    return _delay_line(m, value, n, name)[-1]
+
+
+def _delay_line(m, value, n, name):
+    """[``value``, and ``value`` delayed by 1 .. ``n`` register stages]."""
+    line = [value]
     for k in range(n):
         r = Signal.like(value, name=f"{name}_d{k + 1}")
-        m.d.sync += r.eq(value)
-        value = r
-    return value
+        m.d.sync += r.eq(line[-1])
+        line.append(r)
+    return line
+
+
+def gateable_units(fmt):
+    """The units whose clock a simulation build may gate by their activity (``RAP(gated_units=)``):
+    those with at least one register stage that are fully pipelined (issue interval 1) or not
+    pipelined (issue interval = latency: the divider), whose every result depends only on its own
+    operation's inputs, so a unit that holds no operation may stop.  (A folded CORDIC's stages
+    keep state between operations: not gated.)"""
+    fmt = check_format(fmt)
+    return tuple(name for name, u in isa.UNITS.items()
+                 if name in available_units() and u.latency[fmt.name] >= 2
+                 and u.interval[fmt.name] in (1, u.latency[fmt.name]))
+
+
+def check_gated(fmt, names):
+    names = tuple(names)
+    ok = gateable_units(fmt)
+    bad = [n for n in names if n not in ok]
+    if bad:
+        raise ValueError(f"RAP: gated_units may name only {', '.join(ok)} in {check_format(fmt).name}, "
+                         f"not {', '.join(map(repr, bad))}")
+    return names
 
 
 # Register-file ports: write ports lowest priority first (``isa.WRITE_PRIORITY``: C2, C, D, M, A, L),
@@ -137,10 +177,15 @@ class _Unit:
 
 
 class RAP(wiring.Component):
-    def __init__(self, fmt="binary32", ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH):
+    """The RAP core.  ``gated_units`` (simulation builds only, :func:`gateable_units`): units whose
+    clock is gated by their activity, so a simulator skips an idle pipeline (``_gate_clock``)."""
+
+    def __init__(self, fmt="binary32", ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH,
+                 gated_units=()):
         self.fmt = check_format(fmt)
         self.ucode_depth = check_depth("ucode_depth", ucode_depth)
         self.dmem_depth = check_depth("dmem_depth", dmem_depth)
+        self.gated_units = check_gated(self.fmt, gated_units)
         self.units = available_units()
         super().__init__({
             "bus_addr": In(isa.HOST_ADDR_BITS),
@@ -256,7 +301,8 @@ class RAP(wiring.Component):
         unit = self._make_unit(uname)
         if unit is None:
             return None
-        self._m.submodules[uname] = unit
+        gated = uname in self.gated_units
+        self._m.submodules[uname] = DomainRenamer(f"g_{uname}")(unit) if gated else unit
         self._m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(op), unit.i_a.eq(a), unit.i_b.eq(b)]
         for port, val in (("i_rm", self._resolve_rm(rm)), ("i_ftz", self._ftz())):
             if hasattr(unit, port):
@@ -268,6 +314,34 @@ class RAP(wiring.Component):
         flow's ``core-nounits`` build overrides this with register stand-ins."""
         cls = _unit_class(uname)
         return None if cls is None else cls(self.fmt)
+
+    def _tags(self, uname, tag, n):
+        """``tag`` delayed by ``n`` stages (a unit's write tag); a gated unit's clock runs in every
+        cycle in which one of the line's stages holds an operation (:meth:`_gate_clock`)."""
+        line = _delay_line(self._m, tag, n, f"{uname}_tag")
+        if uname in self.gated_units:
+            self._gate_clock(uname, Cat(*(t.valid for t in line)).any())
+        return line[-1]
+
+    def _gate_clock(self, uname, active):
+        """The gated clock of unit ``uname`` (domain ``g_<unit>``): the core's clock in the cycles
+        in which ``active`` (an operation issued to the unit or in flight in it, by its write
+        tags) or the reset is asserted, taken at the falling edge (domain ``gate_n``, on the inverted
+        clock) so the gated clock has no glitch.
+        A pipelined unit's registers then hold where they would shift only empty stages; every
+        result the core takes is the same (a simulation build only: an FPGA build has no gated
+        clocks, docs/core.md)."""
+        m = self._m
+        if not getattr(self, "_gate_n", False):
+            self._gate_n = True
+            m.domains.gate_n = ClockDomain("gate_n", reset_less=True, local=True)
+            m.d.comb += ClockSignal("gate_n").eq(~ClockSignal())
+        en = Signal(init=1, name=f"{uname}_clock_en")
+        m.d.gate_n += en.eq(active | ResetSignal())
+        cd = ClockDomain(f"g_{uname}", local=True)
+        m.domains += cd
+        # the reset counts only at a gated edge, where en is 1 (a net of its own: not an alias of rst)
+        m.d.comb += [cd.clk.eq(ClockSignal() & en), cd.rst.eq(ResetSignal() & en)]
 
     def _issue(self, name, cond):
         sel = Signal(name=f"{name}_issue")
@@ -291,7 +365,7 @@ class RAP(wiring.Component):
             m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.a_d)]
             if cmp_ops:
                 m.d.comb += tag.cmp.eq(Cat(*(iw.a_op == o for o in cmp_ops)).any())
-            t = _delay(m, tag, L - 1, f"{uname}_tag")
+            t = self._tags(uname, tag, L - 1)
             # a zero-delay tag's write (L = 1) as the write-through sees it: from i_valid, not issue
             early = self._early(uname, is_op) if L == 1 else t.valid
             writes.append((t.valid & ~t.cmp, early & ~t.cmp, t.dest, unit.o_result))
@@ -325,7 +399,7 @@ class RAP(wiring.Component):
         L = self.lat["fmul"]
         tag = Signal(data.StructLayout({"valid": 1, "dest": 6}), name="fmul_tag")
         m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.m_d)]
-        t = _delay(m, tag, L - 1, "fmul_tag")
+        t = self._tags("fmul", tag, L - 1)
         self._write_back("m", t.valid, t.dest, unit.o_result)
         return [_Unit("fmul", unit, sel, t.valid, L - 1)]
 
@@ -342,6 +416,8 @@ class RAP(wiring.Component):
         dest = Signal(6, name="fdiv_dest")
         with m.If(sel):
             m.d.sync += dest.eq(iw.x_d)
+        if "fdiv" in self.gated_units:          # busy from its issue to its result: L cycles
+            self._gate_clock("fdiv", Cat(*_delay_line(m, sel, self.lat["fdiv"] - 1, "fdiv_active")).any())
         self._write_back("d", unit.o_valid, dest, unit.o_result)
         return _Unit("fdiv", unit, sel, unit.o_valid, self.lat["fdiv"] - 1)
 
@@ -356,7 +432,7 @@ class RAP(wiring.Component):
         tag = Signal(data.StructLayout({"valid": 1, "dest": 6, "dest2": 6, "two": 1}), name="cordic_tag")
         m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.x_d), tag.dest2.eq(iw.x_d2),
                      tag.two.eq(iw.x_op == XOp.SINCOS)]
-        t = _delay(m, tag, L - 1, "cordic_tag")
+        t = self._tags("cordic", tag, L - 1)
         self._write_back("c", t.valid, t.dest, unit.o_result)
         self._write_back("c2", t.valid & t.two, t.dest2, unit.o_result2)
         return _Unit("cordic", unit, sel, t.valid, L - 1)

@@ -106,3 +106,39 @@ def test_engine_argument_checks():
         engines.run(Image(ucode=[0, 0, 0], ucode_depth=2))
     with pytest.raises(ValueError, match="start_pc 65536 does not fit in 16 bits"):
         engines.run(img, start_pc=65536)
+
+
+def test_gateable_units_follow_the_isa():
+    """The units a simulation build may gate: from the ISA's latencies and issue intervals alone."""
+    from rtl.core import available_units, gateable_units
+    for fmt in isa.FORMATS:
+        want = tuple(n for n, u in isa.UNITS.items() if n in available_units() and u.latency[fmt] >= 2
+                     and isa.issue_interval(n, fmt) in (1, isa.latency(n, fmt)))
+        assert gateable_units(fmt) == want
+        assert "fsgn" not in want and "fadd" in want and "fdiv" in want
+    assert ("cordic" in gateable_units("binary64")) == (isa.CORDIC_INTERVAL["binary64"] == 1)
+
+
+@pytest.mark.filterwarnings("ignore:.*created but never used")
+def test_gated_units_rejected():
+    from rtl.core import gateable_units
+    for fmt, names in (("binary32", ("fsgn",)), ("binary32", ("fadd", "alu"))):
+        bad = ", ".join(repr(n) for n in names if n not in gateable_units(fmt))
+        with pytest.raises(ValueError) as info:
+            RAP(fmt, gated_units=names)
+        assert str(info.value) == (f"RAP: gated_units may name only {', '.join(gateable_units(fmt))} in {fmt}, "
+                                   f"not {bad}")
+    del info
+    gc.collect()
+
+
+@pytest.mark.slow          # two Verilog conversions when the cache is cold
+def test_verilator_model_gates_its_units():
+    """The Verilator engine's wrapper (``engines.sim_top``) gates every gateable unit's clock and
+    registers the bus inputs; the plain top level (FPGA, export) has no gated clock."""
+    from rtl.core import gateable_units
+    sim = engines.verilog_text("binary32", sim=True)
+    for name in gateable_units("binary32"):
+        assert f"assign g_{name}_clk = clk & {name}_clock_en;" in sim
+    top = engines.verilog_text("binary32")
+    assert "clock_en" not in top and "g_fadd_clk" not in top

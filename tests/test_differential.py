@@ -37,7 +37,7 @@ def _tiers(start, n):
 
 
 TIERS = {"verilator32": _tiers(0, N_VERILATOR), "amaranth32": _tiers(20_000, N_AMARANTH32),
-         "amaranth64": _tiers(30_000, N_AMARANTH64)}
+         "amaranth64": _tiers(30_000, N_AMARANTH64), "amaranth32_gated": _tiers(25_000, N_AMARANTH32)}
 TIER_PARAMS = [pytest.param(0, id="quick"), pytest.param(1, id="rest", marks=pytest.mark.slow)]
 
 
@@ -130,6 +130,15 @@ def test_random_amaranth_binary32(tier):
     jobs, refs, texts = _jobs(TIERS["amaranth32"][tier], "binary32", 0.25, ucode_depth=256, dmem_depth=64)
     outs = engines.run_batch_amaranth(jobs)
     _compare(refs, outs, texts, "amaranth32")
+
+
+@pytest.mark.parametrize("tier", TIER_PARAMS)
+def test_random_amaranth_gated_binary32(tier):
+    """The gated unit clocks of the Verilator model (``RAP(gated_units=...)``) in the Amaranth
+    simulator: the same results and cycles as the ISS (and so as the ungated core)."""
+    jobs, refs, texts = _jobs(TIERS["amaranth32_gated"][tier], "binary32", 0.25, ucode_depth=256, dmem_depth=64)
+    outs = engines.run_batch_amaranth(jobs, gated=True)
+    _compare(refs, outs, texts, "amaranth32-gated")
 
 
 @pytest.mark.slow          # the binary64 core in the Amaranth simulator: slow to elaborate and run

@@ -3,6 +3,7 @@
 // links into one executable.  Everything here is static: each harness has its own copy.
 #pragma once
 #include <cstdint>
+#include <cstdio>
 #include "verilated.h"
 #include "Vrap.h"
 #if VM_TRACE  // set by Verilator: 1 in the project's --trace build (0 only in bench_core.py --untraced)
@@ -27,17 +28,33 @@ static void tick() {
     sim_time++;
 }
 
+// The sim wrapper registers the bus inputs (so no logic of the RAP depends combinationally on a
+// primary input, which Verilator would evaluate again at every eval()): the RAP sees what the
+// harness drives one cycle later.  A write is taken by the wrapper at its tick and done by the
+// RAP at the next one; bus_settle() clocks that next cycle where the harness looks at the RAP
+// right after a write (before it waits for `done`).
+static bool write_in_flight = false;
+
 static void bus_write(uint32_t addr, uint32_t value) {
     top->bus_addr = addr; top->bus_wdata = value; top->bus_we = 1; top->bus_re = 0;
     tick();
     top->bus_we = 0;
+    write_in_flight = true;
 }
 
-// reads are registered: bus_rdata holds the word in the cycle after bus_re
+static void bus_settle() {
+    if (write_in_flight) tick();
+    write_in_flight = false;
+}
+
+// reads are registered: bus_rdata holds the word in the cycle after the RAP sees bus_re (a write
+// still in flight is done in the first of the two cycles, so it is read back)
 static uint32_t bus_read(uint32_t addr) {
     top->bus_addr = addr; top->bus_re = 1; top->bus_we = 0;
     tick();
     top->bus_re = 0;
+    tick();
+    write_in_flight = false;
     return top->bus_rdata;
 }
 

@@ -79,8 +79,9 @@ int rap_batch_main(int argc, char** argv) {
         bus_write(CSR_BASE | CSR_MODE, mode);
         bus_write(CSR_BASE | CSR_START_PC, pc);
         bus_write(CSR_BASE | CSR_CYCLE_LIMIT, limit);
-        run_start = sim_time * 10;  // waveform time of the START write (the view's left edge)
         bus_write(CSR_BASE | CSR_CTRL, 1);
+        run_start = sim_time * 10;  // waveform time of the START write at the RAP (the view's left edge)
+        bus_settle();
         unsigned long long n = 0;
         bool timeout = false;
         std::clock_t r0 = std::clock();

@@ -116,6 +116,7 @@ static void command(const std::string& line) {
         uint64_t n = a.next();
         if (!a.ok) break;
         uint64_t k = 0;
+        bus_settle();  // the START write of the batch: done by the RAP in this cycle
         while (!top->done && k < n) { tick(); k++; }
         run_cycles += k;
         printf("%c %llx\n", top->done ? 'd' : 't', (unsigned long long)k);
