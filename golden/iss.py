@@ -15,7 +15,7 @@ from rtl.isa import AddrMode, AluOp, AOp, Cond, HaltReason, MemOp, MOp, Rounding
 
 from .iss_trace import Bail, compile_trace, port_a_losers
 
-__all__ = ["RunResult", "ISS", "IssueFault", "run"]
+__all__ = ["RunResult", "ISS", "IssueFault", "LoopHintFault", "run"]
 
 # Writes landing in one cycle are applied lowest priority first (isa.WRITE_PRIORITY), so the highest
 # priority wins; port A's units have one order each (isa.PORT_A_UNITS), and port A writes only the
@@ -130,6 +130,13 @@ class IssueFault(RuntimeError):
     The assembler's checker rejects such a program; only an unchecked image reaches this."""
 
 
+class LoopHintFault(IssueFault):
+    """A LOOP pushed with hint fields that disagree with its end address and count
+    (``rtl.isa.loop_hints``): the sequencer's loop push follows the hints, so what the RTL does then
+    is not the LOOP the fields describe, and the ISS stops.  The assembler sets the hints and its
+    checker rejects a ``.raw`` word with wrong ones; only an unchecked image reaches this."""
+
+
 def _op_info(slot, op):
     """(mnemonic, whether it reads one source only) of a slot's operation."""
     info = isa.OP_BY_SLOT[(slot, op)]
@@ -189,6 +196,9 @@ class ISS:
             seq = (f["sq_op"], f["sq_cond"], f["sq_target"], f["sq_count"])
             prog.append((tuple(slots), mem, alu, seq))
         self.prog = prog
+        # LOOP words whose hints disagree with them: pc -> [(field, value, required)]
+        self.hint_errors = {pc: errs for pc, w in enumerate(image.ucode)
+                            if isa.decode(w)["sq_op"] == _SEQOP_LOOP and (errs := isa.loop_hint_errors(w, pc))}
         self.lat_load = lat["load"]
         self.order_c2, self.order_l, self.a_orders = _ORDER_C2, _ORDER_L, _A_ORDERS
 
@@ -399,6 +409,9 @@ class ISS:
             elif sop == _SEQOP_LOOP:
                 if len(loops) >= _LOOP_DEPTH:
                     fault = HaltReason.LOOP_OVERFLOW
+                elif pc in self.hint_errors:
+                    raise LoopHintFault(f"ISS: the LOOP at pc={pc} carries hints that disagree with its end address "
+                                        f"and count ({_hint_text(self.hint_errors[pc])})")
                 else:
                     loops.append([pc + 1, target, count, 0])
             elif sop == _SEQOP_HALT:
@@ -434,6 +447,10 @@ class ISS:
                 flags |= fl
         return RunResult(cycles=cycles, halt_reason=reason, halt_pc=halt_pc, flags=flags, fregs=regs,
                          aregs=ar, strides=st, zflag=zf, nflag=nf, fcc=fcc, dmem=mem, issued=issued)
+
+
+def _hint_text(errors):
+    return ", ".join(f"{name} is {have}, not {want}" for name, have, want in errors)
 
 
 def _landing(ws):

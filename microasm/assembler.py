@@ -258,7 +258,7 @@ class Assembler:
         for kind, line, toks, _section, addr in items:
             try:
                 if kind == "instr":
-                    word, info = self._instruction(line, toks)
+                    word, info = self._instruction(line, toks, addr)
                     ucode[addr] = word
                     infos[addr] = info
                 elif kind == "raw":
@@ -524,7 +524,8 @@ class Assembler:
         return v & 0xFFFF, j
 
     # -- microinstructions ---------------------------------------------------------------------------------------
-    def _instruction(self, line, toks):
+    def _instruction(self, line, toks, addr):
+        """The word of one instruction line at microcode address ``addr`` (a LOOP carries its hints)."""
         fields = {}
         info = InstrInfo(line, col=toks[0].col)
         groups = [[]]
@@ -538,6 +539,7 @@ class Assembler:
             if not g:
                 raise _Err(eol.col if g is groups[-1] else toks[0].col, "empty slot between '|'")
             self._slot(g + [Token("eol", "", (g[-1].col + len(g[-1].text)))], fields, info)
+        fields.update(isa.loop_hints(fields, addr))
         return isa.encode(fields), info
 
     def _slot(self, toks, fields, info):

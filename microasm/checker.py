@@ -12,7 +12,8 @@ subroutine).  Against that set it reports:
 * issue to a unit before its issue interval has passed (``rtl.isa.issue_rules``: the divide/sqrt
   unit, and any other unit whose interval is above 1, e.g. a folded CORDIC);
 * the loop-body rules, branches into or out of loop bodies, loop nesting depth;
-* reserved opcode values, the address ALU and a post-increment writing one register;
+* reserved opcode values, LOOP hint fields that disagree with the word (``rtl.isa.loop_hints``), the
+  address ALU and a post-increment writing one register;
 * (warning) writes to one register landing out of program order.
 """
 
@@ -196,6 +197,10 @@ def check_program(ucode, infos, fmt, entry, ucode_depth):
         if e.alu_ar is not None and e.alu_ar == e.post_ar:
             report(a, "al_d", "error", f"ar{e.alu_ar} is written by the address ALU and post-incremented "
                    "in the same microinstruction")
+        for name, have, want in isa.loop_hint_errors(ucode[a], a):
+            why = ("from this LOOP's end address and count at this address" if e.seq == SeqOp.LOOP
+                   else "in a word that is not a LOOP")
+            report(a, name, "error", f"LOOP hint {name} is {have}, {want} is required {why} (rtl/isa.py loop_hints)")
 
     # loop regions
     loops = []   # (loop_addr, start, end)

@@ -93,7 +93,7 @@ def listing(image) -> str:
         if info:
             src = f"{info.line.file}:{info.line.lineno}: {info.line.text.strip()}"
         else:
-            src = disassemble_word(w, image.fmt)
+            src = disassemble_word(w, image.fmt, pc=addr)
         lines.append(f"{addr:04x}  {w:0{isa.HEX_DIGITS}x}  {src}")
     if image.data:
         lines.append("; data memory")

@@ -92,7 +92,7 @@ def _alu(f):
     return f"{name} " + ", ".join(args), used
 
 
-def _seq(f, label):
+def _seq(f, label, pc):
     op = f["sq_op"]
     if op == SeqOp.NEXT:
         return None, set()
@@ -109,14 +109,16 @@ def _seq(f, label):
     if op == SeqOp.CALL:
         return f"call {label(t)}", {"sq_op", "sq_target"}
     if op == SeqOp.LOOP:
-        if f["sq_count"] == 0:
+        # the assembler derives the hints from the address: canonical only where they agree with it
+        if f["sq_count"] == 0 or pc is None or isa.loop_hint_errors(isa.encode(f), pc):
             raise ValueError
-        return f"loop {f['sq_count']}, {label(t)}", {"sq_op", "sq_count", "sq_target"}
+        return f"loop {f['sq_count']}, {label(t)}", {"sq_op", "sq_count", "sq_target", *isa.LOOP_HINTS}
     return {SeqOp.RET: "ret", SeqOp.HALT: "halt"}[op], {"sq_op"}
 
 
-def disassemble_word(word, fmt=isa.BINARY32, label=str):
-    """Return the assembly text of one microinstruction (``.raw`` when it has no canonical form)."""
+def disassemble_word(word, fmt=isa.BINARY32, label=str, pc=None):
+    """Return the assembly text of one microinstruction at microcode address ``pc`` (``.raw`` when
+    it has no canonical form; a LOOP also when ``pc`` is None, its hints depending on it)."""
     f = isa.decode(word)
     try:
         parts = []
@@ -126,7 +128,7 @@ def disassemble_word(word, fmt=isa.BINARY32, label=str):
             if text:
                 parts.append(text)
                 used |= u
-        for text, u in (_mem(f), _alu(f), _seq(f, label)):
+        for text, u in (_mem(f), _alu(f), _seq(f, label, pc)):
             if text:
                 parts.append(text)
                 used |= u
@@ -178,7 +180,7 @@ def disassemble(image) -> str:
     if image.entry:
         out.append(f".entry {image.entry}")
     for addr, w in enumerate(image.ucode):
-        text = disassemble_word(w, fmt, label)
+        text = disassemble_word(w, fmt, label, addr)
         lab = targets.get(addr)
         out.append(f"{lab + ':':<12}{text}" if lab else f"{'':12}{text}")
     return "\n".join(out) + "\n"

@@ -27,7 +27,7 @@ __all__ = [
     "LOOP_TAIL",
     "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "CSRField", "CSRInfo", "CSR_MAP", "csr_field",
     "csr_markdown", "HOST_REGION", "MAGIC",
-    "encode", "decode", "NOP_WORD", "amaranth_layout", "markdown_tables",
+    "encode", "decode", "NOP_WORD", "LOOP_HINTS", "loop_hints", "with_loop_hints", "loop_hint_errors", "amaranth_layout", "markdown_tables",
 ]
 
 
@@ -268,7 +268,14 @@ FIELDS = (
     Field("sq_cond", 3, "seq", Cond, "branch condition"),
     Field("sq_target", 16, "seq", None, "branch/call target or loop end address"),
     Field("sq_count", 16, "seq", None, "loop count (1..65535)"),
+    # LOOP hints: functions of a LOOP word and its own address (``loop_hints``), set by the assembler, so
+    # that the sequencer's loop push in D compares and tests nothing of the word fresh from the
+    # microcode memory (docs/fpga.md); 0 in every other word
+    Field("sq_body1", 1, "seq", None, "LOOP hint: the body is one microinstruction (sq_target == pc + 1)"),
+    Field("sq_once", 1, "seq", None, "LOOP hint: sq_count <= 1 (the first iteration is the last)"),
+    Field("sq_twice", 1, "seq", None, "LOOP hint: sq_count <= 2"),
 )
+LOOP_HINTS = ("sq_body1", "sq_once", "sq_twice")
 
 FIELD = {f.name: f for f in FIELDS}
 WORD_BITS = sum(f.width for f in FIELDS)
@@ -305,6 +312,29 @@ def decode(word: int) -> dict:
 
 
 NOP_WORD = 0
+
+
+def loop_hints(fields: dict, pc: int) -> dict:
+    """The LOOP hint fields of a word with these ``fields`` at microcode address ``pc``: for a LOOP
+    derived from its end address and count, 0 for every other word."""
+    if fields.get("sq_op", 0) != SeqOp.LOOP:
+        return dict.fromkeys(LOOP_HINTS, 0)
+    target, count = fields.get("sq_target", 0), fields.get("sq_count", 0)
+    return {"sq_body1": int(target == pc + 1), "sq_once": int(count <= 1), "sq_twice": int(count <= 2)}
+
+
+def with_loop_hints(word: int, pc: int) -> int:
+    """``word`` with the LOOP hint fields it needs at address ``pc`` (what the assembler emits)."""
+    f = decode(word)
+    f.update(loop_hints(f, pc))
+    return encode(f)
+
+
+def loop_hint_errors(word: int, pc: int) -> list:
+    """The hint fields of ``word`` that disagree with its other fields at address ``pc``, as
+    (field, value in the word, value required); empty for a consistent word."""
+    f = decode(word)
+    return [(name, f[name], want) for name, want in loop_hints(f, pc).items() if f[name] != want]
 
 
 def amaranth_layout():

@@ -254,7 +254,15 @@ class Sequencer(wiring.Component):
             m.d.sync += cvalid[CD - 1].eq(0)
 
     def _d_stage(self, m, c):
-        """Loop push of a LOOP word in D (with bypass into this cycle's fetch)."""
+        """Loop push of a LOOP word in D (with bypass into this cycle's fetch).  Of the word fresh
+        from the microcode memory only the opcode is decoded here: the end address and the count go
+        into the entry as they are, and the LOOP hints the assembler sets (``rtl/isa.py``
+        ``loop_hints``) stand in for every compare.  ``sq_body1`` is the bypass's "this cycle's fetch
+        is the end": with a LOOP in D, ``f_pc`` is ``d_pc + 1`` (the LOOP was fetched last cycle and
+        the fetch moved on, since by the loop-end rule a LOOP is never the end of a body that goes
+        round again; a START or redirect clears ``d_valid``), so ``f_pc == sq_target`` is
+        ``sq_target == pc + 1``.  ``sq_once`` is ``count <= 1`` (the first iteration is the last),
+        ``sq_twice`` ``count <= 2`` (the last flag after a bypassed first iteration)."""
         d_insn = c.d_insn
         d_loop = Signal()
         m.d.comb += d_loop.eq(c.d_valid & (c.d_pc < self.depth) & (d_insn.sq_op == SeqOp.LOOP))
@@ -263,19 +271,20 @@ class Sequencer(wiring.Component):
         m.d.comb += push.eq(d_loop & ~l_full)
         new = _LoopEntry("loop_new")
         m.d.comb += [new.valid.eq(1), new.start.eq(c.d_pc + 1), new.end.eq(d_insn.sq_target),
-                     new.count.eq(d_insn.sq_count), new.idx.eq(0), new.last.eq(d_insn.sq_count <= 1)]
+                     new.count.eq(d_insn.sq_count), new.idx.eq(0), new.last.eq(d_insn.sq_once)]
         top = _LoopEntry("loop_top")
         m.d.comb += top.eq(new.mux(push, c.lstack[0]))
-        c.__dict__.update(d_loop=d_loop, l_full=l_full, push=push, new=new, top=top)
+        c.__dict__.update(d_loop=d_loop, l_full=l_full, push=push, new=new, top=top,
+                          new_hit=d_insn.sq_body1, new_twice=d_insn.sq_twice)
 
     @staticmethod
     def _f_stage(m, c):
         """The loop-back decision of the fetch and the next fetch address."""
         hit = Signal(name="loop_hit")
         last = Signal(name="loop_last")
-        # the two compares side by side, so the one with the registered top entry is off the path
-        # from the microcode memory (the pushed entry's end comes from the word in D)
-        m.d.comb += [hit.eq(Mux(c.push, c.f_pc == c.new.end, c.lstack[0].valid & (c.f_pc == c.lstack[0].end))),
+        # a pushed entry's hit is its hint (no compare after the microcode memory); the registered
+        # top entry's compare runs beside it
+        m.d.comb += [hit.eq(Mux(c.push, c.new_hit, c.lstack[0].valid & (c.f_pc == c.lstack[0].end))),
                      last.eq(c.top.last)]
         f_li = Signal(16)
         m.d.comb += f_li.eq(Mux(c.top.valid, c.top.idx, 0))
@@ -368,8 +377,7 @@ class Sequencer(wiring.Component):
         with m.If(c.push):
             with m.If(~(hit & last)):
                 m.d.sync += lstack[0].eq(new)
-                m.d.sync += [lstack[0].idx.eq(Mux(hit, 1, 0)),
-                             lstack[0].last.eq(Mux(hit, new.count <= 2, new.count <= 1))]
+                m.d.sync += [lstack[0].idx.eq(Mux(hit, 1, 0)), lstack[0].last.eq(Mux(hit, c.new_twice, new.last))]
                 for k in range(1, LD):
                     m.d.sync += lstack[k].eq(lstack[k - 1])
         with m.Elif(hit & last):

@@ -81,6 +81,8 @@ def bundles(draw, ucode_depth=None, dmem_depth=None, wide=False, formats=tuple(i
     ud = ucode_depth or draw(st.sampled_from(DEPTHS))
     dd = dmem_depth or draw(st.sampled_from(DEPTHS))
     ucode = draw(st.lists(ucode_words(wide), min_size=1, max_size=min(ud, 24)))
+    if draw(st.booleans()):       # the LOOP hints of each word's address, as the assembler sets them
+        ucode = [isa.with_loop_hints(w, a) if w >> isa.WORD_BITS == 0 else w for a, w in enumerate(ucode)]
     data = draw(st.lists(data_words(width, wide), max_size=min(dd, 24)))
     digits = draw(st.sampled_from([None, 0, 2]))       # None: natural width, else padded or exact
     hexw = (lambda w, n: f"{w:0{n}x}") if digits is None else (lambda w, n: f"{w:0{digits}x}")
@@ -170,8 +172,10 @@ def test_random_bundles_iss(b, limit):
 
 def early_issue(rc, err):
     """The ISS's refusal of a program that issues a folded unit (an issue interval above 1, e.g.
-    a binary64 CORDIC) again too early: the hardware result is undefined there."""
-    return rc == 2 and "before its issue interval" in err and "undefined on the hardware" in err
+    a binary64 CORDIC) again too early, or that runs a LOOP whose hints disagree with it: the
+    hardware result is undefined there."""
+    return rc == 2 and ("before its issue interval" in err or "carries hints that disagree" in err) \
+        and "undefined on the hardware" in err
 
 
 @FAST
@@ -239,6 +243,8 @@ def test_random_hex_files_iss(lines, data, fmt, limit):
     mem = hex_words([f"{w:x}" for w in data], width)
     if ucode is None or mem is None:
         assert rc == 2
+        return
+    if early_issue(rc, err):
         return
     assert rc != 2, err
     assert "data memory from" in err

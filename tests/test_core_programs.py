@@ -29,8 +29,9 @@ DATA = [f32(v) for v in (1.0, 2.0, 3.0, -4.5, 0.5, 1e-3, 7.0, 9.0)] + [0] * 8
 
 
 def img(words, data=DATA, ucode_depth=64, dmem_depth=32, fmt="binary32", entry=0):
-    return Image(format=fmt, ucode=list(words), data=list(data), ucode_depth=ucode_depth, dmem_depth=dmem_depth,
-                 entry=entry)
+    """The image of ``words``, each with the LOOP hints of its address (as the assembler sets them)."""
+    return Image(format=fmt, ucode=[isa.with_loop_hints(w, a) for a, w in enumerate(words)], data=list(data),
+                 ucode_depth=ucode_depth, dmem_depth=dmem_depth, entry=entry)
 
 
 HALT = W(sq_op=SeqOp.HALT)
@@ -70,16 +71,35 @@ PORT_A_PILEUP = (
                    (AOp.CLT, "fcmp", dict(a_s1=1, a_s2=2)), (AOp.MOV, "fsgn", dict(a_d=12, a_s1=3))])
     + land_together([(AOp.ADD, "fadd", dict(a_d=13, a_s1=1, a_s2=3)), (AOp.MIN, "fcmp", dict(a_d=14, a_s1=3, a_s2=4))]))
 
+def loop_body(n, count):
+    """``loop count`` over an n-instruction body: ar1 += 1 in its first word, ar3 += li in its last
+    (li read by ldli ar2 a word before), then HALT."""
+    body = [W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1)]
+    if n > 1:
+        body += [W(al_op=AluOp.LDLI, al_d=2)] + [NOP] * (n - 3) + [W(al_op=AluOp.ADD, al_d=3, al_s=3, al_imm=2)]
+    return [W(sq_op=SeqOp.LOOP, sq_target=n, sq_count=count), *body, HALT]
+
+
 PROGRAMS = {
     # hardware loops: one-instruction bodies, li, nesting, count 0 (runs once, like the ISS)
     "loop1": [W(sq_op=SeqOp.LOOP, sq_target=1, sq_count=5), W(**st(0, 8, mode=AddrMode.INDEXED), al_op=AluOp.LDLI,
               al_d=1), HALT],
-    "loop_count1": [W(sq_op=SeqOp.LOOP, sq_target=1, sq_count=1), W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
-                    HALT],
-    "loop_count0": [W(sq_op=SeqOp.LOOP, sq_target=1, sq_count=0), W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
-                    HALT],
     "loop2": [W(sq_op=SeqOp.LOOP, sq_target=2, sq_count=3), W(al_op=AluOp.LDLI, al_d=2),
               W(**st(0, 8, ar=2, mode=AddrMode.INDEXED), al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=2), HALT],
+    # counts 0, 1, 2 with one- and three-instruction bodies (the hints sq_body1, sq_once, sq_twice):
+    # ar1 counts the iterations, ar3 sums li
+    **{f"loop{n}_count{c}": loop_body(n, c) for n in (1, 3) for c in (0, 1, 2)},
+    # one-instruction inner loops (counts 2 and 1) pushed with an entry below them
+    "nested_body1": [W(sq_op=SeqOp.LOOP, sq_target=3 + isa.LOOP_TAIL, sq_count=2),
+                     W(sq_op=SeqOp.LOOP, sq_target=2, sq_count=2), W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1),
+                     W(sq_op=SeqOp.LOOP, sq_target=4, sq_count=1), W(al_op=AluOp.ADDI, al_d=2, al_s=2, al_imm=1)]
+                    + [W(al_op=AluOp.ADDI, al_d=3, al_s=3, al_imm=1)] * (isa.LOOP_TAIL - 1) + [HALT],
+    # an inner loop ending on the outer loop's end (the checker rejects it; the hardware, like the
+    # ISS, tests only the innermost loop's end: the inner one pops, the outer one stays, li = its index)
+    "nested_same_end": [W(sq_op=SeqOp.LOOP, sq_target=2 + isa.LOOP_TAIL, sq_count=3),
+                        W(sq_op=SeqOp.LOOP, sq_target=2 + isa.LOOP_TAIL, sq_count=2)]
+                       + [W(al_op=AluOp.ADDI, al_d=1, al_s=1, al_imm=1)] * isa.LOOP_TAIL
+                       + [W(al_op=AluOp.LDLI, al_d=2), W(al_op=AluOp.LDLI, al_d=4), HALT],
     "nested4": [W(sq_op=SeqOp.LOOP, sq_target=9, sq_count=2),
                 W(sq_op=SeqOp.LOOP, sq_target=8, sq_count=2),
                 W(sq_op=SeqOp.LOOP, sq_target=7, sq_count=2),
@@ -190,17 +210,28 @@ RUNS = [(name, {}) for name in PROGRAMS] + [
 ] + [("fsgn_chain", {"cycle_limit": n}) for n in FSGN_LIMITS]
 
 
+# one LOOP hint flipped in the word at address 0 (the LOOP): program, hint field
+CORRUPTED = [("loop3_count2", "sq_body1"), ("loop3_count2", "sq_once"), ("loop1_count2", "sq_twice"),
+             ("loop1_count1", "sq_once")]
+CORRUPT_RUNS = [(f"{name}:{hint}", {}) for name, hint in CORRUPTED]
+
+
 def _image(name):
-    return img(PROGRAMS[name], **CONFIGS[name])
+    name, _, hint = name.partition(":")
+    image = img(PROGRAMS[name], **CONFIGS[name])
+    if hint:
+        image.ucode[0] ^= 1 << isa.field_offset(hint)
+    return image
 
 
 @pytest.fixture(scope="module")
 def results():
+    """The ISS's and the RTL's results of every run; a corrupted run's reference is the ISS's run of
+    the program as assembled."""
     jobs, refs = [], []
-    for name, kw in RUNS:
-        image = _image(name)
-        refs.append(iss.run(image, **kw))
-        jobs.append(engines.HarnessJob(image, **kw))
+    for name, kw in RUNS + CORRUPT_RUNS:
+        refs.append(iss.run(_image(name.partition(":")[0]), **kw))
+        jobs.append(engines.HarnessJob(_image(name), **kw))
     return refs, engines.run_batch_amaranth(jobs)
 
 
@@ -209,6 +240,32 @@ def test_program(results, k):
     refs, outs = results
     r, o = refs[k], outs[k]
     assert o.state() == r.state()
+
+
+@pytest.mark.parametrize("k", range(len(CORRUPT_RUNS)), ids=[n for n, _ in CORRUPT_RUNS])
+def test_rtl_follows_the_loop_hints(results, k):
+    """With one hint bit flipped the RTL runs another loop than the word's end and count describe
+    (the loop push takes the hints, not compares of its own), and the ISS refuses the word."""
+    refs, outs = results
+    name = CORRUPT_RUNS[k][0]
+    assert outs[len(RUNS) + k].state() != refs[len(RUNS) + k].state()
+    with pytest.raises(iss.LoopHintFault, match=f"LOOP at pc=0 .*{name.partition(':')[2]} is"):
+        iss.run(_image(name))
+
+
+def test_loop_counts(results):
+    """The loop programs run their bodies max(count, 1) times (ar1) with li = 0 .. count - 1 (ar3 sums
+    it in the three-word bodies); the RTL gives the same (test_program)."""
+    refs, _ = results
+    names = [n for n, _ in RUNS]
+    for n in (1, 3):
+        for c in (0, 1, 2):
+            r = refs[names.index(f"loop{n}_count{c}")]
+            assert r.aregs[1] == max(c, 1)
+            if n > 1:
+                assert r.aregs[3] == sum(range(max(c, 1)))
+    r = refs[names.index("nested_same_end")]     # the inner loop's two passes, then out of both
+    assert (r.aregs[1], r.aregs[4]) == (2 * isa.LOOP_TAIL, 0)
 
 
 def test_port_a_oversubscribed_loses_results(results):

@@ -42,7 +42,14 @@ def test_arbitrary_words_roundtrip(seed):
     words += [isa.encode({"a_op": isa.AOp.ADD, "a_d": rng.randrange(64), "a_s1": 3, "a_s2": 4,
                           "sq_op": isa.SeqOp.BR, "sq_cond": isa.Cond.NZ, "sq_target": rng.randrange(200)})
               for _ in range(20)]
-    text = "\n".join(disassemble_word(w) for w in words)
+    # LOOP words with the hints of their address (a body of one word at every other one)
+    words += [isa.with_loop_hints(isa.encode({"sq_op": isa.SeqOp.LOOP, "sq_count": rng.randrange(1, 4),
+                                              "sq_target": len(words) + k + 1 + k % 2}), len(words) + k)
+              for k in range(20)]
+    text = "\n".join(disassemble_word(w, pc=a) for a, w in enumerate(words))
     again = assemble_text(text, check=False, ucode_depth=65536, dmem_depth=65536)
     assert again.ucode == words
-    assert sum(1 for w in words if not disassemble_word(w).startswith(".raw")) >= 20
+    canonical = [a for a, w in enumerate(words) if not disassemble_word(w, pc=a).startswith(".raw")]
+    assert len(canonical) >= 40 and set(range(len(words) - 20, len(words))) <= set(canonical)
+    # without its address a LOOP word has no canonical form (its sq_body1 hint depends on it)
+    assert disassemble_word(words[-1]).startswith(".raw")
