@@ -27,7 +27,8 @@ __all__ = [
     "LOOP_TAIL",
     "DEFAULT_UCODE_DEPTH", "DEFAULT_DMEM_DEPTH", "CSR", "CSRField", "CSRInfo", "CSR_MAP", "csr_field",
     "csr_markdown", "HOST_REGION", "MAGIC",
-    "encode", "decode", "NOP_WORD", "LOOP_HINTS", "loop_hints", "with_loop_hints", "loop_hint_errors", "amaranth_layout", "markdown_tables",
+    "encode", "decode", "NOP_WORD", "LOOP_HINTS", "loop_hints", "with_loop_hints", "loop_hint_errors",
+    "amaranth_layout", "markdown_tables",
 ]
 
 

@@ -11,7 +11,9 @@ Pipeline (no stalls, ever; ``isa.PRE_ISSUE_STAGES`` = 3 stages in front of I):
 * **D** holds the fetched word (``d_insn``, straight from the block RAM); the register file
   registers its read addresses from it.  A LOOP instruction in D pushes its entry (start = pc+1,
   end = target, count); the fetch in the same cycle already sees it (bypass), so one-instruction
-  bodies work.  A LOOP that finds the stack full does not push and faults when it reaches I.
+  bodies work.  The push decodes the opcode only: the bypass's compares are the word's LOOP hints
+  (``isa.loop_hints``, set by the assembler).  A LOOP that finds the stack full does not push and
+  faults when it reaches I.
 * **R** holds the word registered (``r_insn``): the register file reads its banks, the address
   ALU forms the data address.  A taken BR/CALL/RET in I kills the LOOP in R; the entry it pushed
   in D is popped again (``r_pushed``), so the loop stack is as if the LOOP had never been fetched.
@@ -81,11 +83,12 @@ class _Values:
     pass
 
 
-def _pop(m, lstack):
-    """Shift the loop stack up by one entry (the top is dropped)."""
-    for k in range(len(lstack) - 1):
-        m.d.sync += lstack[k].eq(lstack[k + 1])
-    m.d.sync += lstack[-1].valid.eq(0)
+def _cut(name):
+    """A one-bit combinational signal that yosys keeps as a net (``keep``), so ABC maps the logic
+    on either side of it separately.  ABC takes every input as arriving at once; without the cuts it
+    folds the register-side terms of the loop push (valid, range and full tests, the top entry's
+    end compare) into one tree with the word's late block-RAM bits at its leaves."""
+    return Signal(name=name, attrs={"keep": 1})
 
 
 class Sequencer(wiring.Component):
@@ -135,6 +138,7 @@ class Sequencer(wiring.Component):
         self._d_stage(m, c)
         self._f_stage(m, c)
         self._state_machine(m, c)
+        self._loop_stack(m, c)
         return m
 
     def _pipeline_signals(self, m, c):
@@ -267,8 +271,10 @@ class Sequencer(wiring.Component):
         d_loop = Signal()
         m.d.comb += d_loop.eq(c.d_valid & (c.d_pc < self.depth) & (d_insn.sq_op == SeqOp.LOOP))
         l_full = c.lstack[isa.LOOP_DEPTH - 1].valid
-        push = Signal(name="loop_push")
-        m.d.comb += push.eq(d_loop & ~l_full)
+        # push = the opcode test and one register-side term: a LUT4 behind the microcode memory
+        push_ok, push = _cut("loop_push_ok"), _cut("loop_push")
+        m.d.comb += [push_ok.eq(c.d_valid & (c.d_pc < self.depth) & ~l_full),
+                     push.eq((d_insn.sq_op == SeqOp.LOOP) & push_ok)]
         new = _LoopEntry("loop_new")
         m.d.comb += [new.valid.eq(1), new.start.eq(c.d_pc + 1), new.end.eq(d_insn.sq_target),
                      new.count.eq(d_insn.sq_count), new.idx.eq(0), new.last.eq(d_insn.sq_once)]
@@ -279,18 +285,19 @@ class Sequencer(wiring.Component):
 
     @staticmethod
     def _f_stage(m, c):
-        """The loop-back decision of the fetch and the next fetch address."""
-        hit = Signal(name="loop_hit")
-        last = Signal(name="loop_last")
-        # a pushed entry's hit is its hint (no compare after the microcode memory); the registered
-        # top entry's compare runs beside it
-        m.d.comb += [hit.eq(Mux(c.push, c.new_hit, c.lstack[0].valid & (c.f_pc == c.lstack[0].end))),
-                     last.eq(c.top.last)]
+        """The loop-back decision of the fetch and the next fetch address: for an entry pushed in
+        this cycle from the word's hints, else from the registered top entry (its end compare runs
+        beside the microcode memory's read)."""
+        top0 = c.lstack[0]
+        top_hit, top_back = _cut("loop_top_hit"), _cut("loop_top_back")
+        m.d.comb += [top_hit.eq(top0.valid & (c.f_pc == top0.end)), top_back.eq(top_hit & ~top0.last)]
+        back = _cut("loop_back")        # this cycle's fetch is a loop's end and the loop goes round again
+        m.d.comb += back.eq(Mux(c.push, c.new_hit & ~c.new.last, top_back))
         f_li = Signal(16)
         m.d.comb += f_li.eq(Mux(c.top.valid, c.top.idx, 0))
         next_f = Signal(17)
-        m.d.comb += next_f.eq(Mux(hit & ~last, c.top.start, c.f_pc + 1))
-        c.__dict__.update(hit=hit, last=last, f_li=f_li, next_f=next_f)
+        m.d.comb += next_f.eq(Mux(back, c.top.start, c.f_pc + 1))
+        c.__dict__.update(top_hit=top_hit, f_li=f_li, next_f=next_f)
 
     def _state_machine(self, m, c):
         pend_dec = Signal(7)
@@ -325,8 +332,6 @@ class Sequencer(wiring.Component):
                      c.i_valid.eq(0), c.i_oor.eq(0),
                      c.pending.eq(0), c.done.eq(0), c.halt_reason.eq(HaltReason.NONE),
                      c.halt_pc.eq(0), c.abort_req.eq(0)]
-        for k in range(isa.LOOP_DEPTH):
-            m.d.sync += c.lstack[k].valid.eq(0)
         for k in range(isa.CALL_DEPTH):
             m.d.sync += c.cvalid[k].eq(0)
 
@@ -359,33 +364,52 @@ class Sequencer(wiring.Component):
 
     @staticmethod
     def _redirect(m, c):
-        """A taken BR/CALL/RET: kill F, D and R, fetch the target; a LOOP killed in R pops the
-        entry it pushed in D (the loop stack has not moved since: the push cycle's fetch saw only
-        that entry, and this cycle does not advance)."""
+        """A taken BR/CALL/RET: kill F, D and R, fetch the target (a LOOP killed in R pops its
+        entry: ``_loop_stack``)."""
         m.d.sync += [c.f_pc.eq(c.target), c.d_valid.eq(0), c.r_valid.eq(0), c.i_valid.eq(0), c.i_oor.eq(0)]
-        with m.If(c.r_valid & c.r_pushed):
-            _pop(m, c.lstack)
 
     def _advance(self, m, c):
-        """No redirect: the pipeline moves one stage and the loop stack follows the fetch."""
-        lstack, LD, hit, last, new = c.lstack, isa.LOOP_DEPTH, c.hit, c.last, c.new
+        """No redirect: the pipeline moves one stage (the loop stack follows the fetch:
+        ``_loop_stack``)."""
         m.d.sync += [c.f_pc.eq(c.next_f), c.d_valid.eq(1), c.d_pc.eq(c.f_pc), c.d_li.eq(c.f_li),
                      c.r_valid.eq(c.d_valid), c.r_pc.eq(c.d_pc), c.r_li.eq(c.d_li), c.r_word.eq(c.d_insn),
-                     c.r_lovf.eq(c.d_loop & c.l_full), c.r_pushed.eq(c.push & ~(hit & last)),
+                     c.r_lovf.eq(c.d_loop & c.l_full), c.r_pushed.eq(c.push & ~(c.new_hit & c.new.last)),
                      c.i_valid.eq(c.r_valid), c.i_pc.eq(c.r_pc), c.i_li.eq(c.r_li), c.i_word.eq(c.r_word),
                      c.i_lovf.eq(c.r_lovf), c.i_oor.eq(c.r_valid & (c.r_pc >= self.depth))]
-        with m.If(c.push):
-            with m.If(~(hit & last)):
-                m.d.sync += lstack[0].eq(new)
-                m.d.sync += [lstack[0].idx.eq(Mux(hit, 1, 0)), lstack[0].last.eq(Mux(hit, c.new_twice, new.last))]
-                for k in range(1, LD):
-                    m.d.sync += lstack[k].eq(lstack[k - 1])
-        with m.Elif(hit & last):
-            _pop(m, lstack)
-        with m.Elif(hit):
-            # no push in this cycle: the top is lstack[0]
-            m.d.sync += [lstack[0].idx.eq(lstack[0].idx + 1),
-                         lstack[0].last.eq(lstack[0].idx + 2 >= lstack[0].count)]
+
+    def _loop_stack(self, m, c):
+        """The loop stack's update, from four selects that are cut nets (``_cut``), so that behind
+        the microcode memory each entry bit is one select and a multiplexer: ``down`` (an advance
+        that pushes an entry that stays: all entries shift down, the new one on top, its index 1
+        and last flag ``sq_twice`` if this cycle's fetch was already its end), ``up`` (an advance
+        whose fetch ends the top loop's last iteration, or a redirect that kills a LOOP in R, whose
+        entry the stack has held unmoved since D: the push cycle's fetch saw only that entry, and
+        a redirect cycle does not advance), ``step`` (an advance whose fetch goes round the top
+        loop again: index + 1) and START (every entry invalid)."""
+        lstack, LD, new = c.lstack, isa.LOOP_DEPTH, c.new
+        adv, rpop = _cut("loop_advance"), _cut("loop_redirect_pop")
+        m.d.comb += [adv.eq(c.running & ~c.stop & ~c.redirect),
+                     rpop.eq(c.running & ~c.stop & c.redirect & c.r_valid & c.r_pushed)]
+        top0 = lstack[0]
+        top_end, top_round = _cut("loop_top_end"), _cut("loop_top_round")     # an advance that ends / goes
+        m.d.comb += [top_end.eq(adv & c.top_hit & top0.last),                  # round the top loop if
+                     top_round.eq(adv & c.top_hit & ~top0.last)]              # nothing is pushed
+        down, up, step = _cut("loop_down"), _cut("loop_up"), _cut("loop_step")
+        m.d.comb += [down.eq(adv & c.push & ~(c.new_hit & new.last)),
+                     up.eq(rpop | (top_end & ~c.push)), step.eq(top_round & ~c.push)]
+        with m.If(down):
+            m.d.sync += [top0.eq(new), top0.idx.eq(c.new_hit), top0.last.eq(Mux(c.new_hit, c.new_twice, new.last))]
+            for k in range(1, LD):
+                m.d.sync += lstack[k].eq(lstack[k - 1])
+        with m.Elif(up):
+            for k in range(LD - 1):
+                m.d.sync += lstack[k].eq(lstack[k + 1])
+            m.d.sync += lstack[-1].valid.eq(0)
+        with m.Elif(step):
+            m.d.sync += [top0.idx.eq(top0.idx + 1), top0.last.eq(top0.idx + 2 >= top0.count)]
+        with m.If((c.state == State.IDLE) & self.start):
+            for k in range(LD):
+                m.d.sync += lstack[k].valid.eq(0)
 
     def _cycle_counter(self, m, state, running, stop_noissue, pending, cycles, limit_hit):
         """``cycles``: cleared by START, +1 in every RUN cycle (except the halt without issue when

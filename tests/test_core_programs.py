@@ -207,6 +207,8 @@ RUNS = [(name, {}) for name in PROGRAMS] + [
     ("loop1", {"start_pc": 0xFFFF}),      # start outside microcode memory
     ("halt_in_flight", {"cycle_limit": 6}),
     ("flags", {"rounding": RoundingMode.RDN}),
+    # the LOOP that finds the stack full pushes nothing: its (wrong) hints change nothing
+    (f"loop_overflow:sq_once@{isa.LOOP_DEPTH}", {}),
 ] + [("fsgn_chain", {"cycle_limit": n}) for n in FSGN_LIMITS]
 
 
@@ -217,10 +219,13 @@ CORRUPT_RUNS = [(f"{name}:{hint}", {}) for name, hint in CORRUPTED]
 
 
 def _image(name):
-    name, _, hint = name.partition(":")
+    """The image of a run's name: ``program``, or ``program:hint[@address]`` with that LOOP hint
+    flipped in the word at the address (default 0)."""
+    name, _, flip = name.partition(":")
     image = img(PROGRAMS[name], **CONFIGS[name])
-    if hint:
-        image.ucode[0] ^= 1 << isa.field_offset(hint)
+    if flip:
+        hint, _, addr = flip.partition("@")
+        image.ucode[int(addr or 0)] ^= 1 << isa.field_offset(hint)
     return image
 
 
