@@ -26,7 +26,7 @@ def test_asm_writes_all_outputs(tmp_path):
     for name in ("dot.hex", "dot.data.hex", "dot.json", "dot.lst"):
         assert (tmp_path / name).is_file(), name
     lines = out.read_text().splitlines()
-    assert all(len(line) == 43 for line in lines)
+    assert all(len(line) == isa.HEX_DIGITS == -(-isa.WORD_BITS // 4) for line in lines)
     bundle = json.loads((tmp_path / "dot.json").read_text())
     assert bundle["rap_bundle"] == 1 and bundle["symbols"]["result"]["section"] == "data"
     listing = (tmp_path / "dot.lst").read_text().splitlines()
