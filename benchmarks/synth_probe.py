@@ -4,8 +4,9 @@
     python -m benchmarks.synth_probe product A B
 
 ``cordic``: the CORDIC of ``rtl/cordic.py`` as built, every stage (A-F, P1-P3) in place, but with
-G iteration groups (IPC iterations each) instead of all of them (22 binary32, 44 binary64): its
-non-iteration paths and one group's, in a design a fifth of the size.  Its results are not the
+G of its physical iteration stages instead of all of them (binary32: 22 of two iterations;
+binary64 at its default issue interval 11: 8 folded stages of 11 iterations): its
+non-iteration paths and one stage's, in a design a fifth of the size.  Its results are not the
 CORDIC's function (the iterations stop early); it exists only for the timing report.
 ``product``: an A x B bit unsigned product between registers (stage C's partial products).
 Both run ``rtl.synth.run`` (LFE5U-85F-8, CABGA381, 100 MHz, seed 1, build folder
@@ -21,16 +22,17 @@ from rtl import synth
 
 
 def cordic_groups(fmt, groups):
-    """rtl.cordic.Cordic(fmt) with ``groups`` iteration groups (and the latency that follows)."""
-    from rtl.cordic import IPC, Cordic
+    """rtl.cordic.Cordic(fmt) with ``groups`` of its physical iteration stages (and the latency
+    that follows): unfolded, IPC iterations each; folded (issue interval R > 1), R cycles of
+    ``step`` iterations each."""
+    from rtl.cordic import Cordic
     c = Cordic(fmt)
-    full = c.P.N // IPC
-    if not 1 <= groups <= full:
+    if not 1 <= groups <= c.stages:
         c._MustUse__silence = True
-        raise ValueError(f"--groups must be from 1 to {full} for {fmt}, not {groups}")
+        raise ValueError(f"--groups must be from 1 to {c.stages} for {fmt}, not {groups}")
     c.P = copy.copy(c.P)
-    c.P.N = IPC * groups
-    c.core_regs = 6 + groups + 2
+    c.P.N = groups * c.interval * c.step
+    c.core_regs = 6 + c.P.N // c.step + 2
     c.stages = groups
     c.latency = c.core_regs + 1 + c.split_p1
     return c

@@ -13,9 +13,11 @@ D     sum of the partial products = |x| 2/pi mod 4; align atan2 operands
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
 F     normalise t; choose the datapath mode and x0, y0, z0
 C1..  N/2 CORDIC stages, two iterations each (constant shifts, per-mode angle table)
-P1    select magnitudes per quadrant/op, leading-zero count, exponent, subnormal shift distance
-      (split in two -- magnitudes, then the bit length -- when the latency leaves a cycle for it)
-P2    normalise, sticky, tininess, subnormal shift
+P1    select magnitudes per quadrant/op, exponent constants (subnormal test bound, subnormal shift,
+      exponent field base: from the exponent alone), leading-zero count, subnormal test
+      (split in two -- magnitudes and constants, then the bit length -- when the latency leaves a
+      cycle for it)
+P2    normalise, sticky, tininess; beside it the subnormal shift; exponent fields
 P3    round to nearest even, pack, flush (fast mode), special-case override
 ====  =========================================================================================
 
@@ -80,10 +82,12 @@ class Cordic(wiring.Component):
         self.fmt = fmt
         self.P = g.params(fmt)
         self.latency = isa.latency("cordic", fmt.name)
-        self.core_regs = 6 + self.P.N // IPC + 2
-        # folding: each physical CORDIC stage runs ``interval`` iteration groups of one operation
+        # folding: each physical CORDIC stage runs ``interval`` groups of ``step`` iterations of
+        # one operation, a group per cycle
         self.interval = isa.issue_interval("cordic", fmt.name)
-        groups = self.P.N // IPC
+        self.step = IPC if self.interval == 1 else self.P.fold_step
+        groups = self.P.N // self.step
+        self.core_regs = 6 + groups + 2
         if groups % self.interval:
             self._MustUse__silence = True
             raise ValueError(f"cordic issue interval {self.interval} must divide the {groups} iteration "
@@ -112,39 +116,41 @@ class Cordic(wiring.Component):
         })
 
     # ----------------------------------------------------------------------------------------
-    def _group(self, m, x, y, z, md, groups, sel):
-        """IPC CORDIC iterations on (x, y, z) in mode ``md``: those of iteration group
-        ``groups[sel]`` (``sel`` picks one of the groups a folded stage runs, a shift by a
-        multiplexed constant).  The shifts are arithmetic (``_sra``)."""
+    def _rotate(self, m, cur, srcs, md, ks, ph):
+        """One CORDIC iteration on ``cur`` = (x, y, z) in mode ``md``.  Unfolded (``ph`` None) it
+        is iteration ``ks[0]``; in a folded stage it is iteration ``ks[c]`` in phase ``c``
+        (``ph``: the stage's registered one-hot phase), its shifted operands an AND-OR of the
+        phases' constant shifts of ``srcs[c]`` (the values ``cur`` selects in phase c).  The shifts
+        are arithmetic (``_sra``)."""
         P, W = self.P, self.P.W
         vec, circ = md[0], ~md[1]
 
-        def pick(values):
-            return values[0] if len(values) == 1 else Array(values)[sel]
+        def pick(terms):
+            if ph is None:
+                return terms[0]
+            out = Mux(ph[0], terms[0], 0)
+            for c in range(1, len(terms)):
+                out = out | Mux(ph[c], terms[c], 0)
+            return out
 
-        for i in range(IPC):
-            ks = [g0 * IPC + i for g0 in groups]
-            neg = Signal(name=f"cd{self._ngroup}_neg")
-            self._ngroup += 1
-            m.d.comb += neg.eq(Mux(vec, ~y[W - 1], z[W - 1]))
-            xs = pick([_sra(x, k) for k in ks])
-            ys = Mux(circ, pick([_sra(y, k) for k in ks]), 0)
-            ang = Mux(md[1], pick([Const(P.ATAN_L[k], signed(W)) for k in ks]),
-                      Mux(md[0], pick([Const(P.ATAN_R[k], signed(W)) for k in ks]),
-                          pick([Const(P.ATAN_Q[k], signed(W)) for k in ks])))
-            # both candidates, then the select: neg arrives while the adders run (one adder per
-            # coordinate, the subtrahend inverted by neg, is half the area, but puts neg and its
-            # fan-out before the carry chains: 90.3 MHz in the one-group probe, docs/fpga.md)
-            x, y, z = (Mux(neg, x + ys, x - ys)[:W].as_signed(), Mux(neg, y - xs, y + xs)[:W].as_signed(),
-                       Mux(neg, z + ang, z - ang)[:W].as_signed())
-            if len(groups) > 1:
-                x, y, z = self._named(m, i, x=x, y=y, z=z)
-        return x, y, z
+        x, y, z = cur
+        neg = Signal(name=f"cd{self._ngroup}_neg")
+        self._ngroup += 1
+        m.d.comb += neg.eq(Mux(vec, ~y[W - 1], z[W - 1]))
+        xs = pick([_sra(s[0], k) for s, k in zip(srcs, ks)])
+        ys = Mux(circ, pick([_sra(s[1], k) for s, k in zip(srcs, ks)]), 0)
+        ang = pick([Mux(md[1], Const(P.ATAN_L[k], signed(W)),
+                        Mux(md[0], Const(P.ATAN_R[k], signed(W)), Const(P.ATAN_Q[k], signed(W)))) for k in ks])
+        # both candidates, then the select: neg arrives while the adders run (one adder per
+        # coordinate, the subtrahend inverted by neg, is half the area, but puts neg and its
+        # fan-out before the carry chains: 90.3 MHz in the one-group probe, docs/fpga.md)
+        return (Mux(neg, x + ys, x - ys)[:W].as_signed(), Mux(neg, y - xs, y + xs)[:W].as_signed(),
+                Mux(neg, z + ang, z - ang)[:W].as_signed())
 
     def _named(self, m, i, **values):
         """A folded stage's iteration results as signals: an expression with a multiplexed shift
-        (``Array``) in it would otherwise be copied into every shift of the next iteration (the
-        binary64 CORDIC's RTLIL grew to 23 MB); the same logic, named once."""
+        in it would otherwise be copied into every shift of the next iteration (the binary64
+        CORDIC's RTLIL grew to 23 MB); the same logic, named once."""
         out = []
         for k, v in values.items():
             sig = Signal(signed(self.P.W), name=f"cd{self._ngroup}_{k}{i}")
@@ -153,37 +159,41 @@ class Cordic(wiring.Component):
         return out
 
     def _iterations(self, m, s, meta, stage):
-        """The N CORDIC iterations, IPC per cycle, on ``self.stages`` physical stages that each run
-        ``self.interval`` consecutive iteration groups of one operation (``interval`` = 1: fully
-        pipelined).  An operation spends ``interval`` cycles in each stage, so the latency does not
-        depend on the folding; a new operation may enter every ``interval`` cycles."""
-        R = self.interval
+        """The N CORDIC iterations.  Fully pipelined (``interval`` = 1): IPC per cycle, one stage
+        per IPC.  Folded: ``self.stages`` physical stages that each run ``interval`` cycles of
+        ``self.step`` iterations of one operation (``rtl.cordic_params``: ``fold_step``), so an
+        operation spends N / step cycles in them and a new one may enter every ``interval``
+        cycles."""
+        R, st = self.interval, self.step
         if R == 1:
             for g0 in range(self.P.N // IPC):
-                x, y, z = self._group(m, s["x"], s["y"], s["z"], s["mode"], [g0], 0)
-                s = stage(dict({k: s[k] for k in meta}, x=x, y=y, z=z))
+                cur = (s["x"], s["y"], s["z"])
+                for i in range(IPC):
+                    cur = self._rotate(m, cur, [cur], s["mode"], [g0 * IPC + i], None)
+                s = stage(dict({k: s[k] for k in meta}, x=cur[0], y=cur[1], z=cur[2]))
             return s
-        prev, prev_done = s, s["valid"]
+        prev, token = s, s["valid"]
         for j in range(self.stages):
-            regs = {k: Signal(prev[k].shape(), name=f"f{j}_{k}") for k in (*meta, "x", "y", "z")}
-            cnt = Signal(range(R + 1), name=f"f{j}_cnt")
-            busy = Signal(name=f"f{j}_busy")
-            take = prev_done
-            sel = Mux(take, 0, cnt)
-            src = {k: Mux(take, prev[k], regs[k]) for k in ("x", "y", "z", "mode")}
-            x, y, z = self._group(m, src["x"], src["y"], src["z"], src["mode"],
-                                  list(range(j * R, (j + 1) * R)), sel)
-            with m.If(take):
+            regs = {k: Signal(prev[k].shape(), name=f"f{j}_{k}", reset_less=True) for k in (*meta, "x", "y", "z")}
+            # the phases: a one-hot token, one register per cycle the operation spends here
+            ph = [token]
+            for c in range(1, R):
+                ph.append(Signal(name=f"f{j}_ph{c}"))
+                m.d.sync += ph[c].eq(ph[c - 1])
+            token = Signal(name=f"f{j}_done")
+            m.d.sync += token.eq(ph[R - 1])
+            srcs = [tuple(prev[k] for k in "xyz")] + [tuple(regs[k] for k in "xyz")] * (R - 1)
+            cur = tuple(Mux(ph[0], prev[k], regs[k]) for k in "xyz")
+            md = Mux(ph[0], prev["mode"], regs["mode"])
+            for i in range(st):
+                ks = [(j * R + c) * st + i for c in range(R)]
+                cur = self._named(m, i, **dict(zip("xyz", self._rotate(m, cur, srcs, md, ks, ph))))
+                srcs = [cur] * R
+            with m.If(ph[0]):
                 m.d.sync += [regs[k].eq(prev[k]) for k in meta]
-                m.d.sync += [busy.eq(1), cnt.eq(1)]
-            with m.Elif(busy & (cnt != R)):
-                m.d.sync += cnt.eq(cnt + 1)
-            with m.Else():
-                m.d.sync += busy.eq(0)
-            with m.If(take | (busy & (cnt != R))):
-                m.d.sync += [regs["x"].eq(x), regs["y"].eq(y), regs["z"].eq(z)]
-            prev, prev_done = regs, busy & (cnt == R)
-        return dict(prev, valid=prev_done)
+            m.d.sync += [regs[k].eq(v) for k, v in zip("xyz", cur)]
+            prev = regs
+        return dict(prev, valid=token)
 
     # ---- pipeline helpers ----------------------------------------------------------------------
     def _stage(self, d):
@@ -432,24 +442,19 @@ class Cordic(wiring.Component):
         return at_mag, at_e
 
     def _exp_consts(self, esc):
-        """``emin + 1 - esc`` and that minus ``p + 2``: with the bit length ``bl`` of the magnitude
-        (``e = esc + bl - 1``), ``e < emin`` is ``bl < k``, ``emin - e`` is ``k - bl``, and
-        ``emin - e > p + 2`` is ``bl < k2`` -- comparisons of ``bl`` that run side by side."""
-        k = self.P.emin + 1 - esc
-        return k, k - (self.fmt.precision + 2)
+        """From the magnitude's exponent ``esc`` alone (before the bit length ``bl``; the result's
+        exponent is ``e = esc + bl - 1``): ``k`` = ``emin + 1 - esc`` clamped to the 0..W+1 that
+        ``bl`` can reach (``e < emin`` is ``bl < k``); ``dc`` = ``emin - 1 - esc`` clamped to
+        0..W+p, the right shift of ``mag << p`` that puts the round bit of every subnormal result
+        (weight 2**(emin-p), whatever ``bl``) at bit 1; ``eb`` = ``(esc + bias - 2 + W) mod
+        2**exp_bits``, the exponent field less ``lz`` (P2's :meth:`_exponent_fields`)."""
+        P, p, W = self.P, self.fmt.precision, self.P.W
 
-    def _subnormal_shift(self, m, bl, k, k2, tag):
-        """P2's subnormal right shift from the bit length alone: ``sub`` (e < emin) and the clamped
-        distance ``min(emin - e, p + 2)`` (0 unless ``sub``), formed in P1 and registered."""
-        p = self.fmt.precision
-        ds = Signal(range(p + 3), name=f"{tag}_ds")
-        sub = Signal(name=f"{tag}_sub")
-        nb = len(ds)
-        # 1 <= emin - e <= p + 2 when sub and not clamped: its low bits are those of k - bl
-        near = Signal(nb, name=f"{tag}_dnl")
-        m.d.comb += [sub.eq(bl < k), near.eq(k[:nb] - bl[:nb])]
-        m.d.comb += ds.eq(Mux(sub, Mux(bl < k2, p + 2, near), 0))
-        return sub, ds
+        def clamp(v, hi):
+            return Mux(v < 0, 0, Mux(v > hi, hi, v))[:hi.bit_length()]
+
+        return (clamp(P.emin + 1 - esc, W + 1), clamp(P.emin - 1 - esc, W + p),
+                (esc + (P.bias - 2 + W))[:self.fmt.exp_bits])
 
     def _stage_p1(self, m, s):
         W = self.P.W
@@ -460,54 +465,66 @@ class Cordic(wiring.Component):
         m.d.comb += r1_e.eq(Mux(s["is_at"], at_e, Mux(s["is_cos"], cos_e, sin_e)))
         r1_s = Mux(s["is_at"], s["sa"], Mux(s["is_cos"], cos_sign, sin_sign))
         keep = self._keep(s)
-        sel = (("r1", r1_mag, r1_e, r1_s, *self._exp_consts(r1_e)),
-               ("r2", cos_mag, cos_e, cos_sign, *self._exp_consts(cos_e)))
-        names = ("m", "e", "s", "k", "k2")
+        sel = (("r1", r1_mag, r1_s, *self._exp_consts(r1_e)),
+               ("r2", cos_mag, cos_sign, *self._exp_consts(cos_e)))
+        names = ("mag", "s", "k", "dc", "eb")
         if self.split_p1:
             s = self._stage(dict(keep, **{f"{t}_{k}": v for t, *vals in sel for k, v in zip(names, vals)}))
             keep = self._keep(s)
             sel = tuple((t, *(s[f"{t}_{k}"] for k in names)) for t in ("r1", "r2"))
         post = {}
-        for tag, mag, esc, sg, k, k2 in sel:
+        for tag, mag, sg, k, dc, eb in sel:
+            # after the bit length only a subtraction from W and a comparison with a 7-bit k
             bl = _bitlen(m, mag)
             lz = Signal(range(W + 1), name=f"{tag}_lz")
             m.d.comb += lz.eq(W - bl)
-            e = Signal(ESC, name=f"{tag}_e")
-            m.d.comb += e.eq(esc + bl - 1)
-            sub, ds = self._subnormal_shift(m, bl, k, k2, tag)
-            post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_e": e, f"{tag}_sub": sub, f"{tag}_ds": ds,
-                         f"{tag}_s": sg, f"{tag}_z": mag == 0})
+            post.update({f"{tag}_mag": mag, f"{tag}_lz": lz, f"{tag}_sub": bl < k, f"{tag}_dc": dc,
+                         f"{tag}_eb": eb, f"{tag}_s": sg, f"{tag}_z": mag == 0})
         return self._stage(dict(keep, **post))
 
     # ---- P2: normalise, sticky, tininess, subnormal shift --------------------------------------
+    def _subnormal(self, m, mag, dc, tag):
+        """A subnormal result's significand and round bit (p + 1 bits), sticky and tininess:
+        ``mag << p`` shifted right by ``dc`` (bit 0 then is the bit below the round bit), the bits
+        below by a thermometer mask.  Tiny unless e = emin - 1 and it rounds up to 2**emin: the
+        p bits above bit 0 all ones and bit 0 set."""
+        p, W = self.fmt.precision, self.P.W
+        wide = Cat(Const(0, p), mag)
+        v = Signal(p + 2, name=f"{tag}_sv")
+        m.d.comb += v.eq(wide >> dc)
+        lost = Signal(W + p, name=f"{tag}_lost")
+        m.d.comb += lost.eq(wide & Cat(*(dc > i for i in range(W + p))))
+        return v[1:], v[0] | (lost != 0), ~(v[1:p + 1].all() & v[0]), v[2:p + 1].all()
+
     def _stage_p2(self, m, s):
         W, p = self.P.W, self.fmt.precision
         post = {}
         for tag in ("r1", "r2"):
             norm = Signal(W, name=f"{tag}_norm")
             m.d.comb += norm.eq(s[f"{tag}_mag"] << s[f"{tag}_lz"])
-            m_ext = norm[W - 1 - p:W]
-            sticky = norm[:W - 1 - p] != 0
-            sub, dsv = s[f"{tag}_sub"], s[f"{tag}_ds"]     # from P1: e < emin, min(emin - e, p + 2)
-            # tiny unless e = emin - 1 (dsv = 1) and the significand rounds up to 2^emin
-            tiny = sub & ~((dsv == 1) & (m_ext[1:] == (1 << p) - 1) & m_ext[0])
+            sub = s[f"{tag}_sub"]                        # from P1: e < emin
+            sm, sst, stiny, sfo = self._subnormal(m, s[f"{tag}_mag"], s[f"{tag}_dc"], tag)
             m2 = Signal(p + 1, name=f"{tag}_m2")
-            m.d.comb += m2.eq(m_ext >> dsv)
-            lost = Signal(p + 1, name=f"{tag}_lost")    # the bits below the shift: a thermometer mask
-            m.d.comb += lost.eq(m_ext & Cat(*(dsv > i for i in range(p + 1))))
-            fields, zeros = self._exponent_fields(m, s[f"{tag}_e"], tag)
-            post.update({f"{tag}_m": m2, f"{tag}_st": sticky | (lost != 0), f"{tag}_sub": sub,
-                         f"{tag}_tiny": tiny, f"{tag}_ef": fields, f"{tag}_efz": zeros, f"{tag}_s": s[f"{tag}_s"],
-                         f"{tag}_z": s[f"{tag}_z"]})
+            m.d.comb += m2.eq(Mux(sub, sm, norm[W - 1 - p:W]))
+            # the fraction all ones: P3 learns the rounding's carry into the exponent field
+            # from it and the round-up, beside the rounding add instead of after it
+            fo = Mux(sub, sfo, norm[W - p:W - 1].all())
+            fields, zeros = self._exponent_fields(m, s[f"{tag}_eb"], s[f"{tag}_lz"], tag)
+            post.update({f"{tag}_m": m2, f"{tag}_st": Mux(sub, sst, norm[:W - 1 - p] != 0), f"{tag}_sub": sub,
+                         f"{tag}_tiny": sub & stiny, f"{tag}_fo": fo, f"{tag}_ef": fields, f"{tag}_efz": zeros,
+                         f"{tag}_s": s[f"{tag}_s"], f"{tag}_z": s[f"{tag}_z"]})
         return self._stage(dict(self._keep(s), **post))
 
-    def _exponent_fields(self, m, e, tag):
+    def _exponent_fields(self, m, eb, lz, tag):
         """The packed result's exponent field for each carry k = 0..3 the rounded significand
-        (p+1 bits) brings above its fraction: (e + bias - 1 + k) mod 2**exp_bits, and which of
-        them are zero, so that P3 selects one instead of adding after the rounding."""
+        (p+1 bits) brings above its fraction: (e + bias - 1 + k) mod 2**exp_bits = eb - lz + k
+        (``eb`` from :meth:`_exp_consts`), and which of them are zero, so that P3 selects one
+        instead of adding after the rounding."""
         fmt = self.fmt
+        base = Signal(fmt.exp_bits, name=f"{tag}_efb")
+        m.d.comb += base.eq(eb - lz)
         fields = [Signal(fmt.exp_bits, name=f"{tag}_ef{k}") for k in range(4)]
-        m.d.comb += [f.eq(e + (fmt.bias - 1 + k)) for k, f in enumerate(fields)]
+        m.d.comb += [f.eq(base + k) for k, f in enumerate(fields)]
         return Cat(*fields), Cat(*(f == 0 for f in fields))
 
     # ---- P3: round to nearest even, pack, flush (fast mode), special-case override -------------
@@ -519,12 +536,14 @@ class Cordic(wiring.Component):
         up = m2[0] & (s[f"{tag}_st"] | mant[0])
         mr = Signal(p + 1, name=f"{tag}_mr")
         m.d.comb += mr.eq(mant + up)
-        carry = mr[fb:]                   # what the significand adds to the exponent field
+        # what the significand adds to the exponent field (mr[fb:]), from P2's fraction-all-ones
+        carry = Signal(2, name=f"{tag}_cy")
+        m.d.comb += carry.eq(mant[fb] + (up & s[f"{tag}_fo"]))
         field = Array(s[f"{tag}_ef"][eb * k:eb * (k + 1)] for k in range(4))[carry]
         bits = Signal(w - 1, name=f"{tag}_bits")       # the packed magnitude
         efield_zero = Signal(name=f"{tag}_ez")
         with m.If(s[f"{tag}_sub"]):
-            m.d.comb += [bits.eq(mr), efield_zero.eq(carry == 0)]
+            m.d.comb += [bits.eq(Cat(mr[:fb], carry)), efield_zero.eq(carry == 0)]
         with m.Else():
             m.d.comb += [bits.eq(Cat(mr[:fb], field)), efield_zero.eq(s[f"{tag}_efz"].bit_select(carry, 1))]
         sbit = Cat(Const(0, w - 1), s[f"{tag}_s"])
@@ -553,8 +572,8 @@ class Cordic(wiring.Component):
             s = block(m, s)
         s, meta = self._stage_f(m, s)
         s = self._iterations(m, s, meta, self._stage)
-        if self.interval > 1:        # folded: N/IPC cycles through the stages' own registers
-            self._nreg += self.P.N // IPC
+        if self.interval > 1:        # folded: N/step cycles through the stages' own registers
+            self._nreg += self.P.N // self.step
         for block in (self._stage_p1, self._stage_p2, self._stage_p3):
             s = block(m, s)
         assert self._nreg == self.core_regs + self.split_p1, (self._nreg, self.core_regs)

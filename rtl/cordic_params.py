@@ -74,8 +74,11 @@ def _round_shift(v, s):
 
 
 class _Params:
-    def __init__(self, fmt, T, N, F, Ft, g):
+    def __init__(self, fmt, T, N, F, Ft, g, fold_step):
         self.fmt = fmt
+        # iterations per cycle of a folded CORDIC stage (issue interval above 1; rtl/cordic.py):
+        # 2 keeps binary32's latency, 1 keeps binary64's 99-bit carry chains one per cycle
+        self.fold_step = fold_step
         self.p = fmt.precision
         self.fb = fmt.frac_bits
         self.bias = fmt.bias
@@ -140,8 +143,8 @@ def _const_bits(fmt, v, s):
 
 
 PARAMS = {
-    "binary32": _Params(BINARY32, T=13, N=44, F=52, Ft=72, g=6),
-    "binary64": _Params(BINARY64, T=28, N=88, F=96, Ft=128, g=6),
+    "binary32": _Params(BINARY32, T=13, N=44, F=52, Ft=72, g=6, fold_step=2),
+    "binary64": _Params(BINARY64, T=28, N=88, F=96, Ft=128, g=6, fold_step=1),
 }
 
 

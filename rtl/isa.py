@@ -373,11 +373,15 @@ def _both(n):
 
 
 # The CORDIC's issue interval (1: fully pipelined).  R > 1 folds its iteration stages onto fewer
-# physical stages (rtl/cordic.py; R must divide its 22 / 44 iteration groups: 2 or 11 in
-# binary32, 2, 4, 11 or 22 in binary64) at the same latency; the assembler's checker, the ISS, the
-# kernel scheduler and the random-program generator follow (see ``issue_rules``).  binary32 keeps
-# R = 1 (the LFE5U-85F holds it; folded, its stage halves the clock), binary64 takes 11: at R = 1 its CORDIC
-# alone would outgrow the LFE5U-85F, at 11 the core fits it (docs/fpga.md).
+# physical stages that each run R cycles of ``fold_step`` iterations (rtl/cordic.py,
+# rtl/cordic_params.py; R must divide the N / fold_step groups: 2 or 11 of binary32's 22 groups of
+# 2, at the same latency; 2, 4, 8, 11, 22, 44 or 88 of binary64's 88 single iterations, one per
+# cycle, so its iterations take 88 cycles instead of 44: latency 98, not 54); the assembler's
+# checker, the ISS, the kernel scheduler and the random-program generator follow (see
+# ``issue_rules``).  binary32 keeps R = 1 (the LFE5U-85F holds it; folded, its stage halves the
+# clock), binary64 takes 11: at R = 1 its CORDIC alone would outgrow the LFE5U-85F, at 11 the core
+# fits it; one iteration per cycle instead of two (issue 10) takes its folded stage from 38 MHz
+# toward the 80 MHz goal (docs/fpga.md).
 CORDIC_INTERVAL = {"binary32": 1, "binary64": 11}
 
 # How the f-register file's banks are built (rtl/regfile.py): "lutram" (distributed RAM, read
@@ -399,7 +403,7 @@ UNITS = {
     "fmul": Unit("fmul", WritePort.M, True, {"binary32": 7, "binary64": 8}, _both(1), "IEEE multiply"),
     "fdiv": Unit("fdiv", WritePort.D, False, _FDIV, _FDIV,   # not pipelined: issue interval = latency
                  "divide and square root, radix-4 digit recurrence"),
-    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 54}, CORDIC_INTERVAL,
+    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 98}, CORDIC_INTERVAL,
                    "circular CORDIC: sin, cos, sincos, atan2"),
     "load": Unit("load", WritePort.L, True, _both(2), _both(1), "data memory to register"),
     "store": Unit("store", None, True, _both(1), _both(1), "register to data memory"),

@@ -133,7 +133,7 @@ def test_latency_matches_isa(fmt):
     dut = Cordic(fmt)
     dut._MustUse__silence = True      # inspected, not elaborated
     assert dut.latency == isa.latency("cordic", fmt.name)
-    assert dut.stages * isa.issue_interval("cordic", fmt.name) == g.params(fmt).N // 2
+    assert dut.stages * isa.issue_interval("cordic", fmt.name) * dut.step == g.params(fmt).N
     assert dut.latency - 1 >= dut.core_regs
 
 
