@@ -116,31 +116,31 @@ class Cordic(wiring.Component):
         })
 
     # ----------------------------------------------------------------------------------------
-    def _rotate(self, m, cur, srcs, md, ks, ph):
+    def _rotate(self, m, cur, md, ks, ph):
         """One CORDIC iteration on ``cur`` = (x, y, z) in mode ``md``.  Unfolded (``ph`` None) it
-        is iteration ``ks[0]``; in a folded stage it is iteration ``ks[c]`` in phase ``c``
-        (``ph``: the stage's registered one-hot phase), its shifted operands an AND-OR of the
-        phases' constant shifts of ``srcs[c]`` (the values ``cur`` selects in phase c).  The shifts
-        are arithmetic (``_sra``)."""
+        is iteration ``ks[0]``; in a folded stage it is iteration ``ks[c]`` in phase ``c``, its
+        shifted operands and angle an AND-OR of the phases' constant ones (``ph``: three copies of
+        the stage's registered one-hot phase, for the shifts of x and y and the angle, each
+        driving a third of the fan-out).  The shifts are arithmetic (``_sra``)."""
         P, W = self.P, self.P.W
         vec, circ = md[0], ~md[1]
 
-        def pick(terms):
+        def pick(terms, n):
             if ph is None:
                 return terms[0]
-            out = Mux(ph[0], terms[0], 0)
+            out = Mux(ph[n][0], terms[0], 0)
             for c in range(1, len(terms)):
-                out = out | Mux(ph[c], terms[c], 0)
+                out = out | Mux(ph[n][c], terms[c], 0)
             return out
 
         x, y, z = cur
         neg = Signal(name=f"cd{self._ngroup}_neg")
         self._ngroup += 1
         m.d.comb += neg.eq(Mux(vec, ~y[W - 1], z[W - 1]))
-        xs = pick([_sra(s[0], k) for s, k in zip(srcs, ks)])
-        ys = Mux(circ, pick([_sra(s[1], k) for s, k in zip(srcs, ks)]), 0)
+        xs = pick([_sra(x, k) for k in ks], 0)
+        ys = Mux(circ, pick([_sra(y, k) for k in ks], 1), 0)
         ang = pick([Mux(md[1], Const(P.ATAN_L[k], signed(W)),
-                        Mux(md[0], Const(P.ATAN_R[k], signed(W)), Const(P.ATAN_Q[k], signed(W)))) for k in ks])
+                        Mux(md[0], Const(P.ATAN_R[k], signed(W)), Const(P.ATAN_Q[k], signed(W)))) for k in ks], 2)
         # both candidates, then the select: neg arrives while the adders run (one adder per
         # coordinate, the subtrahend inverted by neg, is half the area, but puts neg and its
         # fan-out before the carry chains: 90.3 MHz in the one-group probe, docs/fpga.md)
@@ -158,42 +158,49 @@ class Cordic(wiring.Component):
             out.append(sig)
         return out
 
-    def _iterations(self, m, s, meta, stage):
-        """The N CORDIC iterations.  Fully pipelined (``interval`` = 1): IPC per cycle, one stage
-        per IPC.  Folded: ``self.stages`` physical stages that each run ``interval`` cycles of
-        ``self.step`` iterations of one operation (``rtl.cordic_params``: ``fold_step``), so an
-        operation spends N / step cycles in them and a new one may enter every ``interval``
-        cycles."""
-        R, st = self.interval, self.step
-        if R == 1:
+    def _iterations(self, m, d, meta):
+        """Stage F's register ``d`` (unregistered values) and the N CORDIC iterations.  Fully
+        pipelined (``interval`` = 1): IPC per cycle, one stage per IPC.  Folded: ``self.stages``
+        physical stages that each run ``interval`` cycles of ``self.step`` iterations of one
+        operation (``rtl.cordic_params``: ``fold_step``), so an operation spends N / step cycles in
+        them and a new one may enter every ``interval`` cycles."""
+        if self.interval == 1:
+            s = self._stage(d)
             for g0 in range(self.P.N // IPC):
                 cur = (s["x"], s["y"], s["z"])
                 for i in range(IPC):
-                    cur = self._rotate(m, cur, [cur], s["mode"], [g0 * IPC + i], None)
-                s = stage(dict({k: s[k] for k in meta}, x=cur[0], y=cur[1], z=cur[2]))
+                    cur = self._rotate(m, cur, s["mode"], [g0 * IPC + i], None)
+                s = self._stage(dict({k: s[k] for k in meta}, x=cur[0], y=cur[1], z=cur[2]))
             return s
-        prev, token = s, s["valid"]
-        for j in range(self.stages):
-            regs = {k: Signal(prev[k].shape(), name=f"f{j}_{k}", reset_less=True) for k in (*meta, "x", "y", "z")}
-            # the phases: a one-hot token, one register per cycle the operation spends here
-            ph = [token]
-            for c in range(1, R):
-                ph.append(Signal(name=f"f{j}_ph{c}"))
-                m.d.sync += ph[c].eq(ph[c - 1])
-            token = Signal(name=f"f{j}_done")
-            m.d.sync += token.eq(ph[R - 1])
-            srcs = [tuple(prev[k] for k in "xyz")] + [tuple(regs[k] for k in "xyz")] * (R - 1)
-            cur = tuple(Mux(ph[0], prev[k], regs[k]) for k in "xyz")
-            md = Mux(ph[0], prev["mode"], regs["mode"])
+        return self._folded(m, d, meta)
+
+    def _folded(self, m, d, meta):
+        """The folded stages.  Stage j's registers (``f<j>_...``; stage 0's are stage F's) hold the
+        operand of its current phase: they load the previous stage's last result (stage F's values
+        for stage 0) with the token, and their own result in the phases before the last, so an
+        iteration reads its own registers only (no select before the shifts).  The last stage's
+        result goes to the registers ``f<stages>_...`` that P1 reads."""
+        R, st = self.interval, self.step
+        self._nreg += 1 + self.P.N // st           # stage F, then N/step cycles in the stages
+        load, src, sh = d["valid"], d, (*meta, "x", "y", "z")
+        for j in range(self.stages + 1):
+            regs = {k: Signal(d[k].shape(), name=f"f{j}_{k}", reset_less=True) for k in sh if k != "valid"}
+            # the phases: a one-hot token, in three copies (_rotate)
+            ph = [[Signal(name=f"f{j}_ph{n}_{c}") for c in range(R)] for n in range(3)]
+            m.d.sync += [p[0].eq(load) for p in ph]
+            with m.If(load):
+                m.d.sync += [regs[k].eq(src[k]) for k in regs]
+            if j == self.stages:
+                return dict(regs, valid=ph[0][0])
+            m.d.sync += [p[c].eq(p[c - 1]) for p in ph for c in range(1, R)]
+            ph = tuple(ph)
+            cur = tuple(regs[k] for k in "xyz")
             for i in range(st):
                 ks = [(j * R + c) * st + i for c in range(R)]
-                cur = self._named(m, i, **dict(zip("xyz", self._rotate(m, cur, srcs, md, ks, ph))))
-                srcs = [cur] * R
-            with m.If(ph[0]):
-                m.d.sync += [regs[k].eq(prev[k]) for k in meta]
-            m.d.sync += [regs[k].eq(v) for k, v in zip("xyz", cur)]
-            prev = regs
-        return dict(prev, valid=token)
+                cur = self._named(m, i, **dict(zip("xyz", self._rotate(m, cur, regs["mode"], ks, ph))))
+            with m.If(~load & ~ph[0][R - 1]):
+                m.d.sync += [regs[k].eq(v) for k, v in zip("xyz", cur)]
+            load, src = ph[0][R - 1], dict(regs, x=cur[0], y=cur[1], z=cur[2])
 
     # ---- pipeline helpers ----------------------------------------------------------------------
     def _stage(self, d):
@@ -405,7 +412,7 @@ class Cordic(wiring.Component):
             m.d.comb += [mode.eq(g.MODE_SC), x0.eq(P.KF), y0.eq(0), z0.eq(s["tmag"] >> (Ft - F))]
         meta = dict(self._keep(s), q=s["q"], neg_t=s["neg_t"], tsh=Mux(s["tiny_r"], s["tsh"], 0), d=s["d"],
                     mode=mode)
-        return self._stage(dict(meta, x=x0, y=y0, z=z0)), list(meta)
+        return dict(meta, x=x0, y=y0, z=z0), list(meta)     # registered by _iterations
 
     # ---- P1: magnitudes, exponents and signs per quadrant and op; bit lengths ------------------
     def _absw(self, m, v):
@@ -571,9 +578,7 @@ class Cordic(wiring.Component):
         for block in (self._stage_b, self._stage_c, self._stage_d, self._stage_e):
             s = block(m, s)
         s, meta = self._stage_f(m, s)
-        s = self._iterations(m, s, meta, self._stage)
-        if self.interval > 1:        # folded: N/step cycles through the stages' own registers
-            self._nreg += self.P.N // self.step
+        s = self._iterations(m, s, meta)
         for block in (self._stage_p1, self._stage_p2, self._stage_p3):
             s = block(m, s)
         assert self._nreg == self.core_regs + self.split_p1, (self._nreg, self.core_regs)
