@@ -321,6 +321,18 @@ class LineTransport(BusTransport):
                 "engine_cpu_seconds": int(line[3], 16) / 1e6}
 
 
+def _current_cpu():
+    """The CPU this thread runs on (Linux ``/proc``), or None where that is not known."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    try:
+        with open("/proc/thread-self/stat", "rb") as f:
+            stat = f.read()
+        return int(stat[stat.rfind(b")") + 2:].split()[36])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 class PipeTransport(LineTransport):
     """:class:`LineTransport` to a child process (the Verilator harness) through its stdin and
     stdout.  A long run is not a hang: CPU time used by the child (Linux ``/proc``) counts as
@@ -336,6 +348,28 @@ class PipeTransport(LineTransport):
                                      stderr=self._err, bufsize=0)
         super().__init__(self.proc.stdout.fileno(), self.proc.stdin.fileno(), timeout)
         self._last_cpu = None
+        self._pinned = None
+
+    def _exchange(self, data, want):
+        """One round trip, with this thread and the harness on one CPU for its duration: the two
+        strictly take turns, so they lose no parallelism there, and a wake-up on another core (an
+        idle virtual CPU on a VM) cost more than the model's work (``docs/loop.md``: 341 against
+        610 controller periods per second).  This thread's own CPU set is restored after."""
+        cpu = _current_cpu()
+        if cpu is None:
+            return super()._exchange(data, want)
+        mine = os.sched_getaffinity(0)
+        try:
+            if self._pinned != cpu:
+                os.sched_setaffinity(self.proc.pid, {cpu})
+                self._pinned = cpu
+            os.sched_setaffinity(0, {cpu})
+        except OSError:               # a CPU set this process may not take: no pinning
+            return super()._exchange(data, want)
+        try:
+            return super()._exchange(data, want)
+        finally:
+            os.sched_setaffinity(0, mine)
 
     def _check_alive(self):
         if self.proc.poll() is not None:
