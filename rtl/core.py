@@ -210,6 +210,9 @@ class RAP(wiring.Component):
         m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS),
                                             banks=isa.REGFILE_BANKS[self.fmt.name], early=(self.wport["a"],))
         self.fcc = Signal(name="fcc_q")
+        if self.gated_units:          # the falling edge that takes the gated clocks' enables
+            m.domains.gate_n = ClockDomain("gate_n", reset_less=True, local=True)
+            m.d.comb += ClockSignal("gate_n").eq(~ClockSignal())
         self.csr = self._csr_registers()
         m.d.comb += [self.ucode.f_addr.eq(seq.fetch_addr), seq.fetch_data.eq(self.ucode.f_data),
                      seq.start_pc.eq(self.csr[CSR.START_PC]), seq.cycle_limit.eq(self.csr[CSR.CYCLE_LIMIT]),
@@ -332,10 +335,6 @@ class RAP(wiring.Component):
         result the core takes is the same (a simulation build only: an FPGA build has no gated
         clocks, docs/core.md)."""
         m = self._m
-        if not getattr(self, "_gate_n", False):
-            self._gate_n = True
-            m.domains.gate_n = ClockDomain("gate_n", reset_less=True, local=True)
-            m.d.comb += ClockSignal("gate_n").eq(~ClockSignal())
         en = Signal(init=1, name=f"{uname}_clock_en")
         m.d.gate_n += en.eq(active | ResetSignal())
         cd = ClockDomain(f"g_{uname}", local=True)
