@@ -216,7 +216,8 @@ def _encode_op(op):
     if kind == "w":
         return f"w {op[1]:x} {op[2]:x}"
     if kind == "W":
-        return f"W {op[1]:x} {op[2]:x} {len(op[3]):x} " + " ".join(format(int(v), "x") for v in op[3])
+        vals = op[3]
+        return f"W {op[1]:x} {op[2]:x} {len(vals):x}" + (" %x" * len(vals)) % tuple(vals)
     if kind == "r":
         return f"r {op[1]:x}"
     if kind == "R":
@@ -601,7 +602,10 @@ class _BusBackend:
         return [("w", CSR_BASE | CSR.CYCLE_LIMIT, limit)]
 
     def _dwrite(self, addr, words):
-        vals = [(int(w) >> (32 * k)) & 0xFFFFFFFF for w in words for k in range(self.lanes)]
+        if self.lanes == 1:                      # binary32: a word is one lane
+            vals = [w & 0xFFFFFFFF for w in words]
+        else:
+            vals = [(int(w) >> (32 * k)) & 0xFFFFFFFF for w in words for k in range(self.lanes)]
         return ("W", DMEM_BASE | (addr << 1), 2 // self.lanes, vals)
 
     def _dread(self, addr, n):
@@ -609,6 +613,8 @@ class _BusBackend:
 
     def _join(self, vals):
         L = self.lanes
+        if L == 1:
+            return vals
         return [sum(vals[i + k] << (32 * k) for k in range(L)) for i in range(0, len(vals), L)]
 
     def write(self, addr, words):
