@@ -2,7 +2,7 @@
 loop (controller + plant + bookkeeping), side by side on one machine.
 
     python benchmarks/bench_loop.py [--engines reference,float64,iss,verilator] [--controller prescribed]
-                                    [--robot puma560] [--periods 200] [--json sim_out/bench_loop.json]
+                                    [--robot puma560] [--periods 200] [--repeat 5] [--json sim_out/bench_loop.json]
 
 "controller" times one period of RAP's work as the host sees it (write the sensors, call the entries,
 read the torque) on the engine, at sampled arm states of a step response; "loop" times
@@ -11,13 +11,15 @@ wall-clock second and per CPU second, where the CPU time counts this process *an
 harness's own process (the harness reports its CPU time over the bus protocol).  On a shared machine
 the wall-clock rates fall with the load (the engines wait for a core); the CPU rates do not.
 Goals for a binary32 PUMA 560 controller period (issue 9): reference >= 2,000/s, ISS >= 300/s,
-Verilator >= 500/s; the verdict is printed for both clocks.  The machine's load average is printed
-with the figures.
+Verilator >= 500/s; the verdict is printed for both clocks, on the median of ``--repeat`` samples of
+the controller rate (each ``--periods`` periods on one session; min-max printed beside it).  The
+machine's load average is printed with the figures.
 """
 
 import argparse
 import json
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -35,8 +37,9 @@ from microasm.loop.run import engine_cpu  # noqa: E402
 GOALS = {"reference": 2000.0, "iss": 300.0, "verilator": 500.0}
 
 
-def controller_rate(cfg, periods):
-    """(wall, CPU) periods per second of the controller alone (CPU: this process + the engine's)."""
+def controller_rate(cfg, periods, repeat=1):
+    """(wall, CPU) periods per second of the controller alone (CPU: this process + the engine's),
+    each a list of ``repeat`` samples of ``periods`` periods on one session."""
     robot = load(cfg)
     q0 = start_pose(cfg, robot)
     T0 = ref.fk(robot, q0)["T"]
@@ -45,18 +48,29 @@ def controller_rate(cfg, periods):
     rng = np.random.default_rng(0)
     senses = [Sense(0.0, q0 + rng.normal(0, 0.01, robot.n), rng.normal(0, 0.1, robot.n), T0, np.zeros(6),
                     np.zeros(6), np.zeros(6)) for _ in range(periods)]
+    walls, cpus = [], []
     try:
         for n in range(3):                            # warm up: the ISS compiles its trace on the 2nd call
             ctrl.period(n, senses[n])
-        e = engine_cpu(ctrl)
-        t, c = time.perf_counter(), time.process_time()
-        for n, s in enumerate(senses):
-            ctrl.period(n, s)
-        wall, cpu = time.perf_counter() - t, time.process_time() - c + engine_cpu(ctrl) - e
-        return periods / wall, periods / cpu
+        for _ in range(repeat):
+            e = engine_cpu(ctrl)
+            t, c = time.perf_counter(), time.process_time()
+            for n, s in enumerate(senses):
+                ctrl.period(n, s)
+            wall, cpu = time.perf_counter() - t, time.process_time() - c + engine_cpu(ctrl) - e
+            walls.append(periods / wall)
+            cpus.append(periods / cpu)
+        return walls, cpus
     finally:
         if hasattr(ctrl, "close"):
             ctrl.close()
+
+
+def _spread(rates):
+    """"median [min-max]" of a list of rates."""
+    if len(rates) == 1:
+        return f"{rates[0]:8.1f}"
+    return f"{statistics.median(rates):8.1f} [{min(rates):.0f}-{max(rates):.0f}]"
 
 
 def _verdict(goal, wall, cpu):
@@ -74,6 +88,8 @@ def main(argv=None):
     ap.add_argument("--format", default="binary32", choices=("binary32", "binary64"))
     ap.add_argument("--k", type=int, default=1)
     ap.add_argument("--periods", type=int, default=200)
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="samples of the controller rate (the median is judged; min-max shown)")
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args(argv)
     load = os.getloadavg()
@@ -82,16 +98,19 @@ def main(argv=None):
     for engine in args.engines.split(","):
         cfg = LoopConfig(robot=args.robot, controller=args.controller, engine=engine, fmt=args.format, k=args.k,
                          trajectory="circle" if args.controller == "seraji" else "step")
-        c_wall, c_cpu = controller_rate(cfg, args.periods)
+        walls, cpus = controller_rate(cfg, args.periods, args.repeat)
+        c_wall, c_cpu = statistics.median(walls), statistics.median(cpus)
         cfg.duration = args.periods * cfg.period
         res = run(cfg, progress=False)
         s = res.summary
         goal = GOALS.get(engine)
         out[engine] = {"controller_per_s": c_wall, "controller_per_cpu_s": c_cpu,
+                       "controller_per_s_samples": walls, "controller_per_cpu_s_samples": cpus,
                        "loop_per_s": s["periods_per_second"], "loop_per_cpu_s": s["periods_per_cpu_second"],
                        "goal": goal, "cycles": s["cycles_worst"]}
-        print(f"{engine:<10} controller {c_wall:8.1f}/s wall {c_cpu:8.1f}/s CPU   loop {s['periods_per_second']:7.1f}"
-              f"/s wall {s['periods_per_cpu_second']:7.1f}/s CPU   cycles {s['cycles_worst']}"
+        print(f"{engine:<10} controller {_spread(walls)}/s wall {_spread(cpus)}/s CPU   "
+              f"loop {s['periods_per_second']:7.1f}/s wall {s['periods_per_cpu_second']:7.1f}/s CPU   "
+              f"cycles {s['cycles_worst']}"
               + _verdict(goal, c_wall, c_cpu), flush=True)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
