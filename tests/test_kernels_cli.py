@@ -153,3 +153,11 @@ def test_report_json(capsys):
     assert data["per_period"]["cycles"] == sum(k[n]["cycles"] for n in data["per_period"]["kernels"])
     # the controller kernel computes the kinematics itself: a period is not charged for them twice
     assert "controller" in data["per_period"]["kernels"] and not {"fk", "jacobian"} & set(data["per_period"]["kernels"])
+    # the same period in one schedule: the control program's period entry (controller + accumulation)
+    from golden.robots import load_robot
+    from microasm.kernels.programs import period_work
+    pp = data["per_period"]
+    assert pp["one_schedule_cycles"] == period_work(load_robot("puma560"))
+    assert pp["one_schedule_time_us"] == pytest.approx(pp["one_schedule_cycles"] / 100, abs=1e-3)
+    # only M q'' waits for the solve's q'' (le_accumulate's order): the accumulation overlaps it
+    assert pp["one_schedule_cycles"] < pp["cycles"] - k["le_accumulate"]["cycles"] // 2

@@ -350,9 +350,20 @@ def report_data(robot, fmt="binary32", clock_mhz=DEFAULT_CLOCK_MHZ, kernels=REPO
             entry["solve_div"] = split["solve"]["div"]
         table.append(entry)
     period = sum(rows[k]["cycles"] for k in PER_PERIOD if k in rows)
+    one = _period_work(robot, fmt)
     return {"robot": robot.name, "format": fmt, "clock_mhz": clock_mhz, "kernels": rows, "table1": table,
             "controller_split": split,
-            "per_period": {"kernels": list(PER_PERIOD), "cycles": period, "time_us": round(period / clock_mhz, 3)}}
+            "per_period": {"kernels": list(PER_PERIOD), "cycles": period, "time_us": round(period / clock_mhz, 3),
+                           "one_schedule_cycles": one, "one_schedule_time_us": round(one / clock_mhz, 3)}}
+
+
+def _period_work(robot, fmt):
+    from .compile import CompileError
+    from .programs import ProgramError, period_work
+    try:
+        return period_work(robot, fmt)
+    except (CompileError, ProgramError) as e:
+        raise UsageError(f"compile the control period: {e}") from None
 
 
 def cmd_report(args):
@@ -385,6 +396,7 @@ def cmd_report(args):
     pp = data["per_period"]
     print()
     print(f"per-period work ({' + '.join(pp['kernels'])}; the controller includes the kinematics): "
-          f"{pp['cycles']} cycles, {pp['time_us']:.2f} us")
+          f"{pp['cycles']} cycles, {pp['time_us']:.2f} us as separate kernels; "
+          f"{pp['one_schedule_cycles']} cycles, {pp['one_schedule_time_us']:.2f} us in one schedule")
     sys.stdout.flush()
     return 0

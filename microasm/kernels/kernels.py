@@ -263,9 +263,19 @@ def c_zero_pattern(robot):
                      if g.cval(g.lift(C[i][j][k])) == 0.0)
 
 
+def _tree_sum(terms):
+    """The sum of ``terms`` as a balanced tree of additions (depth ceil(log2 n))."""
+    while len(terms) > 1:
+        terms = [terms[i] + terms[i + 1] if i + 1 < len(terms) else terms[i] for i in range(0, len(terms), 2)]
+    return terms[0]
+
+
 def _k_le_accumulate(robot, g, inp, opt):
-    """tau_i = g_i + sum_j M_ij qdd_j + sum_j C_ijj qd_j^2 + sum_{j<k} C_ijk (2 qd_j) qd_k: C is symmetric
-    in (j, k) (as le_terms produces it) and its structural zeros for this robot are skipped."""
+    """tau_i = (g_i + sum_j C_ijj qd_j^2 + sum_{j<k} C_ijk (2 qd_j) qd_k) + sum_j M_ij qdd_j: C is
+    symmetric in (j, k) (as le_terms produces it) and its structural zeros for this robot are
+    skipped.  The velocity and gravity part comes first and M q'' last, as a tree: in a control
+    period q'' is the end of the controller's solve, so only the n products and a log2(n)-deep sum
+    wait for it (the rest is computed while the solve runs)."""
     M, C, gv, qd, qdd = inp["M"], inp["C"], inp["g"], inp["qd"], inp["qdd"]
     n = robot.n
     zeros = c_zero_pattern(robot)
@@ -277,13 +287,9 @@ def _k_le_accumulate(robot, g, inp, opt):
                 prods[(j, k)] = qd[j] * qd[k] if j == k else qd2[j] * qd[k]
     tau = []
     for i in range(n):
-        t = gv[i]
-        for j in range(n):
-            t = t + M[i][j] * qdd[j]
-        for (j, k), p in prods.items():
-            if (i, j, k) not in zeros:
-                t = t + C[i][j][k] * p
-        tau.append(t)
+        vel = [C[i][j][k] * p for (j, k), p in prods.items() if (i, j, k) not in zeros]
+        t = gv[i] + _tree_sum(vel) if vel else gv[i]
+        tau.append(t + _tree_sum([M[i][j] * qdd[j] for j in range(n)]))
     return {"tau": tau}
 
 

@@ -357,6 +357,21 @@ def _linked(controller, robot, fmt, opts):
         raise ProgramError(str(e)) from None
 
 
+def period_work(robot, fmt="binary32"):
+    """Cycles of one control period as the RAP runs it: the prescribed controller's ``period``
+    entry without ``midpoint`` and feedforward, i.e. the ``controller`` kernel and the
+    accumulation of tau (``le_accumulate``) traced into one graph and compiled as one schedule
+    (the accumulation's velocity and gravity part runs while the controller's solve does)."""
+    opts = _check_options("prescribed", 1, {"midpoint": False, "feedforward": False})
+    graph = _prescribed_graph(robot, opts)
+    try:
+        linked = link([EntrySpec("period", graph)], host_written=list(graph.inputs), fmt=fmt,
+                      header=(f"one control period for {robot.name}",))
+    except LinkError as e:
+        raise ProgramError(str(e)) from None
+    return linked.entries["period"].cycles
+
+
 def link_kernels(names, robot, fmt="binary32"):
     """Kernels ``names`` (each an entry labelled by its name, with the default optional inputs)
     linked into one program: inputs and outputs of the same name are one variable, so
