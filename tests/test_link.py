@@ -15,6 +15,7 @@ import pytest
 from golden import robot as ref
 from golden.robots import load_robot
 from microasm.host import Session
+from microasm.kernels.compile import CompileError
 from microasm.kernels.kernels import sample_inputs
 from microasm.kernels.link import BitSession, EntrySpec, LinkError, link, symbol_of
 from microasm.kernels.programs import CONTROLLERS, OPTIONS, ProgramError, ReferenceSession, build, damped_solve
@@ -214,6 +215,37 @@ def test_link_errors():
     with pytest.raises(LinkError, match="not used"):
         link([EntrySpec("e1", g1)], host_written=("b",))
     assert symbol_of("q") == "v_q"
+
+
+def test_link_grows_the_microcode_memory():
+    """``grow``: a program longer than the microcode memory is linked for the smallest power-of-two
+    depth that holds it; the image, the ISS run and the text's header follow that depth."""
+    g = Graph()
+    x = g.input("a", (4,))
+    g.output("y", [x[0] * x[1] + x[2] * x[3]])
+    small = link([EntrySpec("e", g)], host_written=("a",))
+    n = sum(e.compiled.stats["instructions"] for e in small.entries.values())
+    depth = 1 << max(n - 1, 0).bit_length()            # the smallest power of two >= n
+    assert small.ucode_depth == isa.DEFAULT_UCODE_DEPTH and n > depth // 2
+    too_small = f"needs {n} microinstructions; microcode memory has {depth // 2}"
+    with pytest.raises((LinkError, CompileError), match=too_small):
+        link([EntrySpec("e", g)], host_written=("a",), ucode_depth=depth // 2)
+    big = link([EntrySpec("e", g)], host_written=("a",), ucode_depth=depth // 2, grow=True)
+    assert big.ucode_depth == depth and big.image.ucode_depth == depth
+    assert big.uasm.startswith(f"; {n} microinstructions: a {depth}-word microcode memory")
+    with Session(big.image, engine="iss") as iss:
+        r = iss.call("e", inputs={"v_a": [1.5, 2.0, -0.5, 4.0]}, outputs=["v_y"])
+    assert r.outputs["v_y"].tolist() == [1.0]
+
+
+@pytest.mark.slow
+def test_binary64_puma_program_grows_and_runs():
+    """The binary64 PUMA 560 prescribed program is longer than 4096 words (CORDIC latency 98): it is
+    linked for an 8192-word microcode memory and runs on the ISS as the graph predicts."""
+    p = run_sequence("prescribed", "puma560", "binary64")
+    n = sum(e.compiled.stats["instructions"] for e in p.linked.entries.values())
+    assert p.linked.ucode_depth >= n and p.image.ucode_depth == p.linked.ucode_depth
+    assert p.linked.ucode_depth // 2 < max(n, isa.DEFAULT_UCODE_DEPTH + 1)
 
 
 def test_program_options_and_errors():

@@ -76,6 +76,7 @@ class LinkedProgram:
     variables: dict           # variable -> shape
     host_written: tuple       # variables the host writes
     init: dict = field(default_factory=dict)       # variable -> initial words (constant outputs)
+    ucode_depth: int = isa.DEFAULT_UCODE_DEPTH     # the microcode memory the program is linked for
     _image: object = None
 
     @property
@@ -83,7 +84,7 @@ class LinkedProgram:
         """The assembled image (assembled once)."""
         if self._image is None:
             from microasm.assembler import assemble_text
-            self._image = assemble_text(self.uasm, "program.uasm", fmt=self.fmt)
+            self._image = assemble_text(self.uasm, "program.uasm", fmt=self.fmt, ucode_depth=self.ucode_depth)
         return self._image
 
     def symbol(self, var):
@@ -98,10 +99,17 @@ class LinkedProgram:
         return {k: v[0] for k, v in evaluate_bits(e.graph, F, bits).items()}
 
 
+# the deepest microcode memory a branch target can address (rtl/isa.py's sq_target field)
+MAX_UCODE_DEPTH = 1 << next(f.width for f in isa.FIELDS if f.name == "sq_target")
+
+
 def link(entries, host_written=(), fmt="binary32", header=(), nregs=isa.NUM_FREGS,
-         dmem_depth=isa.DEFAULT_DMEM_DEPTH, ucode_depth=isa.DEFAULT_UCODE_DEPTH) -> LinkedProgram:
+         dmem_depth=isa.DEFAULT_DMEM_DEPTH, ucode_depth=isa.DEFAULT_UCODE_DEPTH, grow=False) -> LinkedProgram:
     """Compile and link ``entries`` (:class:`EntrySpec`, the first is the image's default entry);
-    ``host_written`` names the variables the host writes (inputs, parameters, initial state)."""
+    ``host_written`` names the variables the host writes (inputs, parameters, initial state).
+    ``grow``: a program longer than ``ucode_depth`` words is linked for the smallest power-of-two
+    microcode memory that holds it (``LinkedProgram.ucode_depth``; the RAP is built with that depth)."""
+    limit = MAX_UCODE_DEPTH if grow else ucode_depth
     variables, writers = {}, {}
     for e in entries:
         for name, shape in list(e.graph.inputs.items()) + [(k, s) for k, (s, _) in e.graph.outputs.items()]:
@@ -116,7 +124,7 @@ def link(entries, host_written=(), fmt="binary32", header=(), nregs=isa.NUM_FREG
     linked, init = {}, {}
     for e in entries:
         ck = compile_graph(e.graph, name=e.label, fmt=fmt, nregs=nregs, header=header, dmem_depth=dmem_depth,
-                           ucode_depth=ucode_depth, symbols={v: symbol_of(v) for v in variables},
+                           ucode_depth=limit, symbols={v: symbol_of(v) for v in variables},
                            label=e.label, prefix=f"{e.label}_")
         linked[e.label] = LinkedEntry(e.label, e.graph, ck, tuple(e.graph.inputs), tuple(e.graph.outputs))
         _merge_constants(e, ck, init, host_written)
@@ -126,10 +134,15 @@ def link(entries, host_written=(), fmt="binary32", header=(), nregs=isa.NUM_FREG
     if words > dmem_depth:
         raise LinkError(f"program needs {words} data words; data memory has {dmem_depth}")
     n_instr = sum(le.compiled.stats["instructions"] or 1 for le in linked.values())
+    while grow and n_instr > ucode_depth and ucode_depth < MAX_UCODE_DEPTH:
+        ucode_depth *= 2
     if n_instr > ucode_depth:
         raise LinkError(f"program needs {n_instr} microinstructions; microcode memory has {ucode_depth}")
+    if ucode_depth != isa.DEFAULT_UCODE_DEPTH:
+        text = (f"; {n_instr} microinstructions: a {ucode_depth}-word microcode memory "
+                f"(assemble and run with --ucode-depth {ucode_depth})\n") + text
     return LinkedProgram(fmt=fmt, uasm=text, entries=linked, variables=variables,
-                         host_written=tuple(host_written), init=init)
+                         host_written=tuple(host_written), init=init, ucode_depth=ucode_depth)
 
 
 def _merge_constants(e, ck, init, host_written):

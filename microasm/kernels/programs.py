@@ -352,7 +352,7 @@ def _linked(controller, robot, fmt, opts):
     host = inputs + [v for v in param_names if v in used] + (list(state_names) if controller == "seraji" else [])
     header = (f"control program {controller} for {robot.name} ({robot.source}), options {opts}",)
     try:
-        return link(specs, host_written=host, fmt=fmt, header=header)
+        return link(specs, host_written=host, fmt=fmt, header=header, grow=True)
     except LinkError as e:
         raise ProgramError(str(e)) from None
 
