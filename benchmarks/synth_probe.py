@@ -34,7 +34,7 @@ def cordic_groups(fmt, groups):
     c.P.N = groups * c.interval * c.step
     c.core_regs = 6 + c.P.N // c.step + 2
     c.stages = groups
-    c.latency = c.core_regs + 1 + c.split_p1
+    c.latency = c.core_regs + 1 + c.split_p1 + c.split_d
     return c
 
 

@@ -9,7 +9,9 @@ B     2/pi window (a shifted constant), normalise atan2 operands (subnormals), I
       results (from A's registered classes)
 C     significand x window (partial products of at most PP_BITS window bits: 6 in binary32, 11 in
       binary64); atan2 exponent difference and tiny test
-D     sum of the partial products = |x| 2/pi mod 4; align atan2 operands
+D     sum of the partial products = |x| 2/pi mod 4 (rows of non-overlapping products, carry-save
+      compressed to two, one add); align atan2 operands (split in two -- compression and the low
+      bits' carry, then the high bits' add -- when the latency leaves a second cycle for it)
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
 F     normalise t; choose the datapath mode and x0, y0, z0
 C1..  N/2 CORDIC stages, two iterations each (constant shifts, per-mode angle table)
@@ -28,6 +30,9 @@ ATAN2; ``o_result`` is sin / cos / atan2; ``o_result2`` is the cosine (meaningfu
 for SIN it is also cos(i_a), for ATAN2 undefined); ``o_flags`` as ``rtl.isa.Flag``.  The rounding
 mode is ignored (results are faithfully rounded).
 """
+
+import operator
+from functools import reduce
 
 from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, signed
 from amaranth.lib import wiring
@@ -94,7 +99,9 @@ class Cordic(wiring.Component):
                              f"groups of {fmt.name}")
         self.stages = groups // self.interval
         # a latency beyond the minimum first splits P1 (magnitudes | bit length), its critical path
+        # ... then stage D (the reduction's compression | its final add)
         self.split_p1 = self.latency - 1 > self.core_regs
+        self.split_d = self.latency - 1 > self.core_regs + 1
         if self.P.N % IPC or self.latency - 1 < self.core_regs:
             self._MustUse__silence = True      # never elaborated: no "unused elaboratable" warning
         if self.P.N % IPC:
@@ -358,11 +365,38 @@ class Cordic(wiring.Component):
                                 mx=s["mx"], my=s["my"]))
 
     # ---- D: reduction sum |x| 2/pi mod 4; align atan2 operands --------------------------------
+    def _rows(self, s):
+        """Stage C's partial products as the fewest rows of products that do not overlap (a row is
+        their concatenation, no logic): product k (p + slice bits at bit ``lo``) ends below
+        product k + r's start when r slices cover p + slice bits -- 4 rows in binary64, 3 in
+        binary32.  Each row is taken mod 2**Lw (the sum's bits above are the discarded multiples
+        of 4)."""
+        parts, lw = self._window_parts(), self.P.Lw
+        size = parts[0][1] - parts[0][0]
+        n = -(-(self.fmt.precision + size) // size)
+        return [reduce(operator.or_, (s[f"pp{k}"] << parts[k][0] for k in range(r, len(parts), n)))[:lw]
+                for r in range(n)]
+
+    def _compress(self, m, rows):
+        """Carry-save 3:2 compressors (one LUT level each) from the rows down to two vectors of Lw
+        bits with the same sum mod 2**Lw."""
+        lw = self.P.Lw
+        while len(rows) > 2:
+            a, b, c, *rest = rows
+            sv, cv = Signal(lw, name=f"csa{len(rows)}_s"), Signal(lw, name=f"csa{len(rows)}_c")
+            m.d.comb += [sv.eq(a ^ b ^ c), cv.eq(((a & b) | (a & c) | (b & c)) << 1)]
+            rows = [*rest, sv, cv]
+        return rows
+
     def _stage_d(self, m, s):
+        """D1: the rows compressed to two vectors, the carry out of their low p+g bits (one
+        (p+g)-bit adder); D2: X = their high Ft+2 bits summed with that carry (one adder).  With a
+        cycle to spare (``split_d``) the two halves are registered apart."""
         P, W, p = self.P, self.P.W, self.fmt.precision
-        X = Signal(P.Ft + 2, name="X")
-        total = sum(s[f"pp{k}"] << lo for k, (lo, _hi) in enumerate(self._window_parts()))
-        m.d.comb += X.eq(total >> (p + P.g))
+        lo = p + P.g
+        a, b = self._compress(m, self._rows(s))
+        cin = Signal(name="red_cin")
+        m.d.comb += cin.eq((a[:lo] + b[:lo])[lo])
         sh_in = P.F - p + 1
         ax0 = Signal(W, name="ax0")
         ay0 = Signal(W, name="ay0")
@@ -371,7 +405,14 @@ class Cordic(wiring.Component):
         with m.Else():
             m.d.comb += [ax0.eq((s["mx"] << (sh_in - 1)) >> s["shx"]),
                          ay0.eq((s["my"] << (sh_in - 1)) >> s["shy"])]
-        return self._stage(dict(self._keep(s), X=X, d=s["d"], tiny_at=s["tiny_at"], ax0=ax0, ay0=ay0))
+        s = dict(self._keep(s), xa=a[lo:], xb=b[lo:], cin=cin, d=s["d"], tiny_at=s["tiny_at"], ax0=ax0, ay0=ay0)
+        if self.split_d:
+            s = self._stage(s)
+        # the carry in as the carry out of a low bit: (1 + cin) carries exactly when cin is set,
+        # so the sum is one adder
+        X = Signal(P.Ft + 2, name="X")
+        m.d.comb += X.eq((Cat(Const(1, 1), s["xa"]) + Cat(s["cin"], s["xb"]))[1:])
+        return self._stage(dict(self._keep(s), X=X, d=s["d"], tiny_at=s["tiny_at"], ax0=s["ax0"], ay0=s["ay0"]))
 
     # ---- E: quadrant, reduced argument t, tiny-r test, leading zeros of |t| --------------------
     def _stage_e(self, m, s):
@@ -581,7 +622,7 @@ class Cordic(wiring.Component):
         s = self._iterations(m, s, meta)
         for block in (self._stage_p1, self._stage_p2, self._stage_p3):
             s = block(m, s)
-        assert self._nreg == self.core_regs + self.split_p1, (self._nreg, self.core_regs)
+        assert self._nreg == self.core_regs + self.split_p1 + self.split_d, (self._nreg, self.core_regs)
         for _ in range(self.latency - 1 - self._nreg):
             s = self._stage(s)
         m.d.comb += [self.o_valid.eq(s["valid"]), self.o_result.eq(s["r1"]), self.o_result2.eq(s["r2"]),

@@ -407,7 +407,8 @@ def _both(n):
 # physical stages that each run R cycles of ``fold_step`` iterations (rtl/cordic.py,
 # rtl/cordic_params.py; R must divide the N / fold_step groups: 2 or 11 of binary32's 22 groups of
 # 2, at the same latency; 2, 4, 8, 11, 22, 44 or 88 of binary64's 88 single iterations, one per
-# cycle, so its iterations take 88 cycles instead of 44: latency 98, not 54); the assembler's
+# cycle, so its iterations take 88 cycles instead of 44: latency 98, not 54, and 99 with stage D
+# split for the clock); the assembler's
 # checker, the ISS, the kernel scheduler and the random-program generator follow (see
 # ``issue_rules``).  binary32 keeps R = 1 (the LFE5U-85F holds it; folded, its stage halves the
 # clock), binary64 takes 11: at R = 1 its CORDIC alone would outgrow the LFE5U-85F, at 11 the core
@@ -434,7 +435,7 @@ UNITS = {
     "fmul": Unit("fmul", WritePort.M, True, {"binary32": 7, "binary64": 8}, _both(1), "IEEE multiply"),
     "fdiv": Unit("fdiv", WritePort.D, False, _FDIV, _FDIV,   # not pipelined: issue interval = latency
                  "divide and square root, radix-4 digit recurrence"),
-    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 98}, CORDIC_INTERVAL,
+    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 99}, CORDIC_INTERVAL,
                    "circular CORDIC: sin, cos, sincos, atan2"),
     "load": Unit("load", WritePort.L, True, _both(2), _both(1), "data memory to register"),
     "store": Unit("store", None, True, _both(1), _both(1), "register to data memory"),

@@ -69,9 +69,9 @@ def test_latency_bounds_of_the_issues():
     # issue 4: CORDIC <= 32 / 60; issue 10 lets binary64's folded CORDIC run one iteration per
     # cycle for the clock (docs/fpga.md): its 88 iterations alone then take 88 cycles, so its bound
     # is its registers plus one (L - 1 registers): A-F (6), the iterations (N / fold_step), P1 split
-    # in two, P2 (P3 is unregistered)
+    # in two, stage D split in two (the reduction's add, for the clock), P2 (P3 is unregistered)
     cp = cordic_params.params("binary64")
-    c64 = 60 if isa.issue_interval("cordic", "binary64") == 1 or cp.fold_step == 2 else 6 + cp.N // cp.fold_step + 4
+    c64 = 60 if isa.issue_interval("cordic", "binary64") == 1 or cp.fold_step == 2 else 6 + cp.N // cp.fold_step + 5
     bounds = {"fadd": (7, 7), "fmul": (7, 8), "fcvt": (5, 5), "fcmp": (2, 2), "fdiv": (19, 35), "cordic": (32, c64)}
     for unit, (b32, b64) in bounds.items():
         assert isa.latency(unit, "binary32") <= b32 and isa.latency(unit, "binary64") <= b64
