@@ -2,6 +2,7 @@
 
     python -m benchmarks.synth_probe cordic [--format binary32|binary64] [--groups G]
     python -m benchmarks.synth_probe product A B
+    python -m benchmarks.synth_probe group [--format binary32|binary64] [--index I]
 
 ``cordic``: the CORDIC of ``rtl/cordic.py`` as built, every stage (A-F, P1-P3) in place, but with
 G of its physical iteration stages instead of all of them (binary32: 22 of two iterations;
@@ -9,7 +10,10 @@ binary64 at its default issue interval 11: 8 folded stages of 11 iterations): it
 non-iteration paths and one stage's, in a design a fifth of the size.  Its results are not the
 CORDIC's function (the iterations stop early); it exists only for the timing report.
 ``product``: an A x B bit unsigned product between registers (stage C's partial products).
-Both run ``rtl.synth.run`` (LFE5U-85F-8, CABGA381, 100 MHz, seed 1, build folder
+``group``: iteration stage I of the fully pipelined CORDIC of ``rtl/cordic.py`` (its IPC
+iterations I*IPC.., as ``Cordic._rotate`` builds them; a large I has long sign extensions in its
+shifts) between registers.
+All run ``rtl.synth.run`` (LFE5U-85F-8, CABGA381, 100 MHz, seed 1, build folder
 ``sim_out/synth/probe-...``) and print its JSON result.  Bad arguments: one line, exit status 2.
 """
 
@@ -56,12 +60,49 @@ def product(a_bits, b_bits):
     return Product()
 
 
+def group(fmt, index):
+    """Iteration stage ``index`` of the fully pipelined CORDIC (its IPC iterations) from
+    registers x, y, z, mode to registers."""
+    from amaranth.hdl import Module, Signal, signed
+    from amaranth.lib import wiring
+    from amaranth.lib.wiring import In, Out
+
+    from rtl.cordic import IPC, Cordic
+    c = Cordic(fmt)
+    c._MustUse__silence = True           # only its _rotate is used
+    if not 0 <= index < c.P.N // IPC:
+        raise ValueError(f"--index must be from 0 to {c.P.N // IPC - 1} for {fmt}, not {index}")
+    w = c.P.W
+
+    class Group(wiring.Component):
+        def __init__(self):
+            super().__init__({"i_x": In(w), "i_y": In(w), "i_z": In(w), "i_mode": In(2),
+                              "o_x": Out(w), "o_y": Out(w), "o_z": Out(w)})
+
+        def elaborate(self, platform):
+            m = Module()
+            regs = [Signal(signed(w), name=f"r_{k}") for k in "xyz"]
+            mode = Signal(2)
+            m.d.sync += [r.eq(v) for r, v in zip(regs, (self.i_x, self.i_y, self.i_z))] + [mode.eq(self.i_mode)]
+            c._ngroup = 0
+            cur = tuple(regs)
+            for i in range(IPC):
+                cur = c._rotate(m, cur, mode, [index * IPC + i], None)
+            m.d.sync += [self.o_x.eq(cur[0]), self.o_y.eq(cur[1]), self.o_z.eq(cur[2])]
+            return m
+
+    return Group()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks.synth_probe", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="what", required=True)
     c = sub.add_parser("cordic")
     c.add_argument("--format", default="binary32", choices=("binary32", "binary64"))
     c.add_argument("--groups", type=int, default=1)
+    gr = sub.add_parser("group")
+    gr.add_argument("--format", default="binary32", choices=("binary32", "binary64"))
+    gr.add_argument("--index", type=int, default=0)
     pr = sub.add_parser("product")
     pr.add_argument("a", type=int)
     pr.add_argument("b", type=int)
@@ -69,11 +110,13 @@ def main(argv=None):
     try:
         if args.what == "cordic":
             dut, fmt, name = cordic_groups(args.format, args.groups), args.format, f"cordic{args.groups}"
+        elif args.what == "group":
+            dut, fmt, name = group(args.format, args.index), args.format, f"group{args.index}"
         else:
             if not (1 <= args.a <= 128 and 1 <= args.b <= 256):
                 raise ValueError("product widths must be 1..128 and 1..256 bits")
             dut, fmt, name = product(args.a, args.b), "binary32", f"product{args.a}x{args.b}"
-        r = synth.run("cordic" if args.what == "cordic" else "fsgn", fmt, component=dut,
+        r = synth.run("cordic" if args.what in ("cordic", "group") else "fsgn", fmt, component=dut,
                       build_dir=f"sim_out/synth/probe-{name}-{fmt}")
     except (ValueError, synth.FlowError) as exc:
         print(f"synth_probe: {exc}", file=sys.stderr)

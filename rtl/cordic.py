@@ -123,13 +123,19 @@ class Cordic(wiring.Component):
         })
 
     # ----------------------------------------------------------------------------------------
-    def _rotate(self, m, cur, md, ks, ph):
+    def _angle(self, md, k):
+        """Iteration ``k``'s angle constant in mode ``md``."""
+        P, W = self.P, self.P.W
+        return Mux(md[1], Const(P.ATAN_L[k], signed(W)),
+                   Mux(md[0], Const(P.ATAN_R[k], signed(W)), Const(P.ATAN_Q[k], signed(W))))
+
+    def _rotate(self, m, cur, md, ks, ph, ang=None):
         """One CORDIC iteration on ``cur`` = (x, y, z) in mode ``md``.  Unfolded (``ph`` None) it
         is iteration ``ks[0]``; in a folded stage it is iteration ``ks[c]`` in phase ``c``, its
-        shifted operands and angle an AND-OR of the phases' constant ones (``ph``: three copies of
-        the stage's registered one-hot phase, for the shifts of x and y and the angle, each
-        driving a third of the fan-out).  The shifts are arithmetic (``_sra``)."""
-        P, W = self.P, self.P.W
+        shifted operands an AND-OR of the phases' constant ones (``ph``: copies of the stage's
+        registered one-hot phase, for the shifts of x and y, each driving half the fan-out) and its
+        angle ``ang``, registered by :meth:`_folded`.  The shifts are arithmetic (``_sra``)."""
+        W = self.P.W
         vec, circ = md[0], ~md[1]
 
         def pick(terms, n):
@@ -146,8 +152,8 @@ class Cordic(wiring.Component):
         m.d.comb += neg.eq(Mux(vec, ~y[W - 1], z[W - 1]))
         xs = pick([_sra(x, k) for k in ks], 0)
         ys = Mux(circ, pick([_sra(y, k) for k in ks], 1), 0)
-        ang = pick([Mux(md[1], Const(P.ATAN_L[k], signed(W)),
-                        Mux(md[0], Const(P.ATAN_R[k], signed(W)), Const(P.ATAN_Q[k], signed(W)))) for k in ks], 2)
+        if ang is None:
+            ang = self._angle(md, ks[0])
         # both candidates, then the select: neg arrives while the adders run (one adder per
         # coordinate, the subtrahend inverted by neg, is half the area, but puts neg and its
         # fan-out before the carry chains: 90.3 MHz in the one-group probe, docs/fpga.md)
@@ -192,7 +198,8 @@ class Cordic(wiring.Component):
         load, src, sh = d["valid"], d, (*meta, "x", "y", "z")
         for j in range(self.stages + 1):
             regs = {k: Signal(d[k].shape(), name=f"f{j}_{k}", reset_less=True) for k in sh if k != "valid"}
-            # the phases: a one-hot token, in three copies (_rotate)
+            # the phases: a one-hot token, in three copies (the shifts of x and y in _rotate, the
+            # next angle below)
             ph = [[Signal(name=f"f{j}_ph{n}_{c}") for c in range(R)] for n in range(3)]
             m.d.sync += [p[0].eq(load) for p in ph]
             with m.If(load):
@@ -204,10 +211,23 @@ class Cordic(wiring.Component):
             cur = tuple(regs[k] for k in "xyz")
             for i in range(st):
                 ks = [(j * R + c) * st + i for c in range(R)]
-                cur = self._named(m, i, **dict(zip("xyz", self._rotate(m, cur, regs["mode"], ks, ph))))
+                ang = self._next_angle(m, f"f{j}_ang{i}", load, src["mode"], regs["mode"], ks, ph[2])
+                cur = self._named(m, i, **dict(zip("xyz", self._rotate(m, cur, regs["mode"], ks, ph, ang))))
             with m.If(~load & ~ph[0][R - 1]):
                 m.d.sync += [regs[k].eq(v) for k, v in zip("xyz", cur)]
             load, src = ph[0][R - 1], dict(regs, x=cur[0], y=cur[1], z=cur[2])
+
+    def _next_angle(self, m, name, load, src_mode, mode, ks, ph):
+        """A folded stage's angle register: the constant of the phase after this cycle's (phase 0
+        in the loaded mode with ``load``, else phase c + 1 after phase c), so no phase select
+        stands before z's carry chain (the select of 11 constants by the phase was binary64's
+        critical path, 78.77 MHz: docs/fpga.md)."""
+        ang = Signal(signed(self.P.W), name=name, reset_less=True)
+        nxt = Mux(ph[0], self._angle(mode, ks[1]), 0) if len(ks) > 1 else 0
+        for c in range(1, len(ks) - 1):
+            nxt = nxt | Mux(ph[c], self._angle(mode, ks[c + 1]), 0)
+        m.d.sync += ang.eq(Mux(load, self._angle(src_mode, ks[0]), nxt))
+        return ang
 
     # ---- pipeline helpers ----------------------------------------------------------------------
     def _stage(self, d):
