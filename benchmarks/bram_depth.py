@@ -67,18 +67,26 @@ def depths(netlist, ram):
     return ends
 
 
+def run_on_netlist(tool, path, analyse):
+    """``analyse(netlist)`` on the yosys JSON netlist at ``path``; (result, None), or (None, 2)
+    after a one-line error on stderr (a missing or malformed file)."""
+    try:
+        with open(path) as f:
+            return analyse(json.load(f)), None
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"{tool}: error: {exc}", file=sys.stderr)
+        return None, 2
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("netlist", help="yosys write_json netlist (top.json of a microasm synth build folder)")
     ap.add_argument("--ram", default="ucode", help="part of the DP16KD cell names (default ucode)")
     ap.add_argument("--top", type=int, default=15, help="endpoints to list (default 15)")
     args = ap.parse_args(argv)
-    try:
-        with open(args.netlist) as f:
-            ends = depths(json.load(f), args.ram)
-    except (OSError, ValueError, KeyError) as exc:
-        print(f"bram_depth: error: {exc}", file=sys.stderr)
-        return 2
+    ends, status = run_on_netlist("bram_depth", args.netlist, lambda n: depths(n, args.ram))
+    if status:
+        return status
     if not ends:
         print(f"bram_depth: error: no DP16KD output named *{args.ram}* drives anything", file=sys.stderr)
         return 2

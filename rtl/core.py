@@ -36,7 +36,7 @@ from amaranth.lib.wiring import In, Out
 
 from . import isa
 from .addralu import AddressALU
-from .isa import CSR, MemOp, MOp, XOp
+from .isa import CSR, MemOp, XOp
 from .memories import DataMemory, MicrocodeMemory
 from .regfile import RegFile
 from .sequencer import Sequencer
@@ -253,11 +253,9 @@ class RAP(wiring.Component):
             m.d.comb += rf.rd_addr[k].eq(getattr(d, name))
         m.d.comb += [alu.r_ar.eq(r.mem_ar), alu.r_off.eq(r.mem_off), alu.r_mode.eq(r.mem_mode),
                      alu.r_li.eq(seq.r_li)]
-        self.opnd = {}
-        for k, name in enumerate(READ_PORTS):
-            v = Signal(self.fmt.width, name=f"i_{name}_val")
-            m.d.sync += v.eq(rf.rd_data[k])
-            self.opnd[name] = v
+        k = READ_PORTS.index("mem_r")          # the store's operand (the units' own: _unit_operands)
+        self.store_val = Signal(self.fmt.width, name="i_mem_r_val")
+        m.d.sync += self.store_val.eq(rf.rd_data[k])
         self.i_addr = Signal(16, name="i_addr")
         m.d.sync += self.i_addr.eq(alu.r_addr)
 
@@ -292,22 +290,55 @@ class RAP(wiring.Component):
         is_ld, is_st = Signal(name="i_load"), Signal(name="i_store")
         m.d.comb += [is_ld.eq(issue & (iw.mem_op == MemOp.LD)), is_st.eq(issue & (iw.mem_op == MemOp.ST))]
         m.d.comb += [dmem.c_addr.eq(self.i_addr), dmem.c_re.eq(is_ld), dmem.c_we.eq(is_st),
-                     dmem.c_wdata.eq(self.opnd["mem_r"])]
+                     dmem.c_wdata.eq(self.store_val)]
         tag = Signal(data.StructLayout({"valid": 1, "dest": 6}), name="load_tag")
         m.d.comb += [tag.valid.eq(is_ld), tag.dest.eq(iw.mem_r)]
         t = _delay(m, tag, self.lat["load"] - 1, "load_tag")
         self._write_back("l", t.valid, t.dest, dmem.c_rdata)
         return _Unit("load", None, is_ld, None, self.lat["load"] - 1)
 
-    def _start_unit(self, uname, sel, op, a, b, rm):
+    def _unit_ops(self, uname):
+        """The operations of unit ``uname`` in this core's format (``isa.OPS``)."""
+        return [o for o in isa.OPS if o.unit == uname and (self.fmt.width == 64 or not o.binary64_only)]
+
+    def _selects(self, uname, word):
+        """``word`` (a microinstruction view) holds an operation of unit ``uname``."""
+        ops = self._unit_ops(uname)
+        field = getattr(word, f"{_slot_prefix(ops[0].slot)}_op")
+        return Cat(*(field == o.op for o in ops)).any()
+
+    def _unit_operands(self, uname):
+        """Unit ``uname``'s own copy of its slot's operation, rounding field and two operands
+        (``{"op", "rm", "s1", "s2"}``), loaded in R (the word's fields, the register file's read)
+        when the word there holds an operation of the unit: the word in I is always the one R held
+        in the cycle before, so an issued operation finds them as the shared registers (``i_insn``,
+        the operand registers) held them.  Each unit's first stage reads flip-flops of its own,
+        which the placer can put beside it: two units of a slot no longer pull one register
+        between them, and the load enables keep yosys from merging the copies."""
+        m, rf, r = self._m, self.rf, self.seq.r_insn
+        prefix = _slot_prefix(self._unit_ops(uname)[0].slot)
+        load = Signal(name=f"{uname}_opnd_load")
+        m.d.comb += load.eq(self._selects(uname, r))
+        srcs = {"op": getattr(r, f"{prefix}_op"), "rm": getattr(r, f"{prefix}_rm"),
+                **{s: rf.rd_data[READ_PORTS.index(f"{prefix}_{s}")] for s in ("s1", "s2")}}
+        regs = {}
+        for name, src in srcs.items():
+            regs[name] = Signal(len(Value.cast(src)), name=f"i_{uname}_{name}")
+            with m.If(load):
+                m.d.sync += regs[name].eq(src)
+        return regs
+
+    def _start_unit(self, uname, sel):
         """Instantiate unit ``uname`` (None if its RTL is absent) and drive its inputs."""
         unit = self._make_unit(uname)
         if unit is None:
             return None
         gated = uname in self.gated_units
         self._m.submodules[uname] = DomainRenamer(f"g_{uname}")(unit) if gated else unit
-        self._m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(op), unit.i_a.eq(a), unit.i_b.eq(b)]
-        for port, val in (("i_rm", self._resolve_rm(rm)), ("i_ftz", self._ftz())):
+        own = self._unit_operands(uname)
+        self._m.d.comb += [unit.i_valid.eq(sel), unit.i_op.eq(own["op"]), unit.i_a.eq(own["s1"]),
+                           unit.i_b.eq(own["s2"])]
+        for port, val in (("i_rm", self._resolve_rm(own["rm"])), ("i_ftz", self._ftz())):
             if hasattr(unit, port):
                 self._m.d.comb += getattr(unit, port).eq(val)
         return unit
@@ -349,13 +380,13 @@ class RAP(wiring.Component):
 
     def _add_slot(self):
         """The add-class units behind port A; compares write fcc instead of a register."""
-        m, iw, W = self._m, self.seq.i_insn, self.fmt.width
+        m, iw = self._m, self.seq.i_insn
         out, writes = [], []
         for uname in A_UNITS:
-            ops = [o for o in isa.OPS if o.slot == "add" and o.unit == uname and (W == 64 or not o.binary64_only)]
-            is_op = Cat(*(iw.a_op == o.op for o in ops)).any()
+            ops = self._unit_ops(uname)
+            is_op = self._selects(uname, iw)
             sel = self._issue(uname, is_op)
-            unit = self._start_unit(uname, sel, iw.a_op, self.opnd["a_s1"], self.opnd["a_s2"], iw.a_rm)
+            unit = self._start_unit(uname, sel)
             if unit is None:
                 continue
             L = self.lat[uname]
@@ -391,8 +422,8 @@ class RAP(wiring.Component):
 
     def _mul_slot(self):
         m, iw = self._m, self.seq.i_insn
-        sel = self._issue("fmul", iw.m_op == MOp.MUL)
-        unit = self._start_unit("fmul", sel, iw.m_op, self.opnd["m_s1"], self.opnd["m_s2"], iw.m_rm)
+        sel = self._issue("fmul", self._selects("fmul", iw))
+        unit = self._start_unit("fmul", sel)
         if unit is None:
             return []
         L = self.lat["fmul"]
@@ -408,8 +439,8 @@ class RAP(wiring.Component):
     def _divider(self):
         """Divide/sqrt (port D): not pipelined; a new operation abandons the one in flight."""
         m, iw = self._m, self.seq.i_insn
-        sel = self._issue("fdiv", (iw.x_op == XOp.DIV) | (iw.x_op == XOp.SQRT))
-        unit = self._start_unit("fdiv", sel, iw.x_op, self.opnd["x_s1"], self.opnd["x_s2"], iw.x_rm)
+        sel = self._issue("fdiv", self._selects("fdiv", iw))
+        unit = self._start_unit("fdiv", sel)
         if unit is None:
             return None
         dest = Signal(6, name="fdiv_dest")
@@ -423,8 +454,8 @@ class RAP(wiring.Component):
     def _cordic(self):
         """CORDIC (ports C and C2: SINCOS writes its cosine through C2)."""
         m, iw = self._m, self.seq.i_insn
-        sel = self._issue("cordic", (iw.x_op >= XOp.SIN) & (iw.x_op <= XOp.ATAN2))
-        unit = self._start_unit("cordic", sel, iw.x_op, self.opnd["x_s1"], self.opnd["x_s2"], iw.x_rm)
+        sel = self._issue("cordic", self._selects("cordic", iw))
+        unit = self._start_unit("cordic", sel)
         if unit is None:
             return None
         L = self.lat["cordic"]
@@ -623,6 +654,11 @@ class RAP(wiring.Component):
             m.d.comb += sig.eq(value)
             probes[name] = sig
         self.probes = probes
+
+
+def _slot_prefix(slot):
+    """The field prefix of ``slot`` (``isa.FIELDS``: "add" -> "a", the slot of ``a_op``)."""
+    return next(f.name[:-len("_op")] for f in isa.FIELDS if f.slot == slot and f.name.endswith("_op"))
 
 
 def _pack(fields):
