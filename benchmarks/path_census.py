@@ -8,18 +8,21 @@ unit and the core, which crosses the chip when the two are placed apart).  Used 
     python -m benchmarks.path_census sim_out/synth/core-binary32-LFE5U-85F/top.json
 
 prints a histogram of the endpoints by depth, the deepest endpoints (grouped by register name)
-and the deepest paths between modules (``--module-depth`` name components form a module:
-``core.fdiv`` at 2)."""
+and the deepest paths between modules (a module is a net's ``hdlname`` path, at most
+``--module-depth`` name components: ``core.fdiv`` at 2).  The wrapper's output register is left out."""
 
 import argparse
 import re
 import sys
-from collections import Counter, defaultdict
+from collections import Counter
 
 from benchmarks.bram_depth import LOGIC, _module, _net_names, run_on_netlist
 
 # cells through which a path continues: (type, input ports that reach the outputs; None: all)
 THROUGH = {t: None for t in LOGIC} | {"MULT18X18D": None, "TRELLIS_DPR16X4": ("RAD",)}
+
+
+WRAPPER_OUT = "wrap_out"      # the synthesis wrapper's output register (rtl/synth.py): not the design's
 
 
 def _is_output(cell, port):
@@ -46,10 +49,18 @@ class Census:
                         if isinstance(b, int):
                             self.driver[b] = (cname, c)
         self.memo = {}
+        self.modules = {".".join(n["attributes"]["hdlname"].split()[:-1])
+                        for n in self.mod.get("netnames", {}).values() if "hdlname" in n.get("attributes", {})}
 
     def group(self, name):
+        """The module of register ``name``: the longest module path (by the ``hdlname`` that
+        yosys' flatten leaves on the nets: ``core fdiv i_a``) that it starts with, at most
+        ``module_depth`` components; "" for the wrapper's own registers."""
         parts = name.split(".")
-        return ".".join(parts[:max(1, min(self.depth_k, len(parts) - 1))])
+        for k in range(min(self.depth_k, len(parts) - 1), 0, -1):
+            if ".".join(parts[:k]) in self.modules:
+                return ".".join(parts[:k])
+        return ""
 
     def _inputs(self, c):
         """[(input bit, levels it adds)]: a carry chain's CIN -> COUT adds none (the carry path is
@@ -96,6 +107,8 @@ class Census:
             q = next((b for p, bits in c["connections"].items() if _is_output(c, p)
                       for b in bits if isinstance(b, int)), None)
             end = _reg_name(self.names, q, cname) if q is not None else cname
+            if end == WRAPPER_OUT:
+                continue
             ports = ("RAD",) if c["type"] == "TRELLIS_DPR16X4" else ()
             for p, bits in c["connections"].items():
                 if _is_output(c, p) or (ports and p.startswith(ports)):
@@ -119,14 +132,13 @@ def report(paths, group, top):
     lines += [f"{lv:6d}  {n}" for lv, n in sorted(hist.items(), reverse=True)]
     lines += ["", "deepest endpoints: levels  end <- start"]
     lines += [f"{lv:3d}  {end} <- {src}" for lv, src, _g, end in sorted(deepest.values(), key=lambda t: -t[0])[:top]]
-    cross = [t for t in paths if t[2] != group(t[3])]
+    cross = {}
+    for lv, src, g, end in paths:                 # per endpoint, its deepest path from another module
+        if g != group(end) and lv > cross.get(end, (0,))[0]:
+            cross[end] = (lv, src, g, end)
     lines += ["", "deepest paths between modules: levels  end module <- start module: end <- start"]
-    seen = defaultdict(int)
-    for lv, src, g, end in cross:
-        key = (group(end), g)
-        if seen[key] < 2 and len(lines) < 6 + len(hist) + top * 2 + 2:
-            seen[key] += 1
-            lines.append(f"{lv:3d}  {group(end)} <- {g}: {end} <- {src}")
+    lines += [f"{lv:3d}  {group(end) or '(top)'} <- {g or '(top)'}: {end} <- {src}"
+              for lv, src, g, end in sorted(cross.values(), key=lambda t: -t[0])[:top]]
     return "\n".join(lines)
 
 

@@ -18,16 +18,21 @@ def _ff(d, q):
 
 def _netlist():
     """core.a (bit 2) -> 3 LUT4 -> core.fdiv.x (bit 5); core.fdiv.x -> LUT4 -> carry chain of
-    three CCU2C (CIN -> COUT) -> core.fdiv.y (bit 11); core.fdiv.y -> core.fdiv.z directly."""
-    cells = {
+    three CCU2C (CIN -> COUT) -> core.fdiv.y (bit 11); core.fdiv.y -> core.fdiv.z directly; the
+    wrapper's ``wrap_out`` behind a LUT4 of core.fdiv.z and core.a's first LUT (left out)."""
+    core = {
         "ffa": _ff(1, 2), "l1": _cell("LUT4", {"A": 2}, {"Z": 3}), "l2": _cell("LUT4", {"A": 3}, {"Z": 4}),
-        "l3": _cell("LUT4", {"A": 4, "B": 2}, {"Z": 20}), "ffx": _ff(20, 5),
-        "l4": _cell("LUT4", {"A": 5}, {"Z": 6}),
+        "l3": _cell("LUT4", {"A": 4, "B": 2}, {"Z": 20}),
+    }
+    fdiv = {
+        "ffx": _ff(20, 5), "l4": _cell("LUT4", {"A": 5}, {"Z": 6}),
         "c1": _cell("CCU2C", {"A0": 6, "CIN": 30}, {"COUT": 7}), "c2": _cell("CCU2C", {"CIN": 7}, {"COUT": 8}),
         "c3": _cell("CCU2C", {"CIN": 8}, {"S0": 9}), "ffy": _ff(9, 11), "ffz": _ff(11, 12),
     }
-    names = {"core.a": 2, "core.fdiv.x": 5, "core.fdiv.y": 11, "core.fdiv.z": 12}
-    netnames = {n: {"bits": [b], "hide_name": 0} for n, b in names.items()}
+    cells = {**core, **fdiv, "wrap": _ff(13, 14), "lw": _cell("LUT4", {"A": 12, "B": 3}, {"Z": 13})}
+    names = {"core.a": 2, "core.fdiv.x": 5, "core.fdiv.y": 11, "core.fdiv.z": 12, "wrap_out": 14}
+    netnames = {n: {"bits": [b], "hide_name": 0, "attributes": {"hdlname": n.replace(".", " ")}}
+                for n, b in names.items()}
     return {"modules": {"top": {"attributes": {"top": 1}, "cells": cells, "netnames": netnames}}}
 
 
@@ -42,6 +47,8 @@ def test_levels_per_endpoint_and_start_module():
     assert paths[("core.fdiv.y", "core.fdiv")] == 2     # one LUT4, then the chain entered once
     assert ("core.fdiv.z", "core.fdiv") not in paths    # a wire: no level
     assert census.group("core.fdiv.x") == "core.fdiv" and census.group("core.a") == "core"
+    assert census.group("core.fdiv_tag.valid") == "core" and census.group("wrap_out") == ""
+    assert not [k for k in paths if k[0] == "wrap_out"]
 
 
 def test_report_lists_the_path_between_modules(capsys, tmp_path):
