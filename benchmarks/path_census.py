@@ -9,24 +9,39 @@ unit and the core, which crosses the chip when the two are placed apart).  Used 
 
 prints a histogram of the endpoints by depth, the deepest endpoints (grouped by register name)
 and the deepest paths between modules (a module is a net's ``hdlname`` path, at most
-``--module-depth`` name components: ``core.fdiv`` at 2).  The wrapper's output register is left out."""
+``--module-depth`` name components: ``core.fdiv`` at 2).  The synthesis wrapper's output register
+(``sout``, behind an XOR of the design's outputs) is an endpoint like any other."""
 
 import argparse
 import re
 import sys
 from collections import Counter
 
-from benchmarks.bram_depth import LOGIC, _module, _net_names, run_on_netlist
+from benchmarks.bram_depth import LOGIC, _module, run_on_netlist
 
 # cells through which a path continues: (type, input ports that reach the outputs; None: all)
 THROUGH = {t: None for t in LOGIC} | {"MULT18X18D": None, "TRELLIS_DPR16X4": ("RAD",)}
 
 
-WRAPPER_OUT = "wrap_out"      # the synthesis wrapper's output register (rtl/synth.py): not the design's
-
-
 def _is_output(cell, port):
     return cell["port_directions"].get(port) == "output"
+
+
+# the suffixes yosys' techmapping builds net names from (``x_TRELLIS_FF_Q_3_DI_LUT4_Z_D``): a net
+# keeps such a name of a cell it no longer drives, so a register's own name is one without them
+_MAPPED = re.compile(r"_(TRELLIS_FF|LUT4|PFUMX|L6MUX21|CCU2C|DPR16X4|DP16KD|MULT18X18D)_")
+
+
+def _net_names(mod):
+    """{bit: name}: of a bit's visible names, one without techmap suffixes if it has one, the
+    shortest of those."""
+    names = {}
+    for name, n in mod.get("netnames", {}).items():
+        key = (n.get("hide_name", 0), bool(_MAPPED.search(name)), len(name))
+        for b in n["bits"]:
+            if isinstance(b, int) and (b not in names or key < names[b][0]):
+                names[b] = (key, name)
+    return {b: name for b, (_key, name) in names.items()}
 
 
 def _reg_name(names, bit, cname):
@@ -107,8 +122,6 @@ class Census:
             q = next((b for p, bits in c["connections"].items() if _is_output(c, p)
                       for b in bits if isinstance(b, int)), None)
             end = _reg_name(self.names, q, cname) if q is not None else cname
-            if end == WRAPPER_OUT:
-                continue
             ports = ("RAD",) if c["type"] == "TRELLIS_DPR16X4" else ()
             for p, bits in c["connections"].items():
                 if _is_output(c, p) or (ports and p.startswith(ports)):

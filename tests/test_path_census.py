@@ -19,7 +19,7 @@ def _ff(d, q):
 def _netlist():
     """core.a (bit 2) -> 3 LUT4 -> core.fdiv.x (bit 5); core.fdiv.x -> LUT4 -> carry chain of
     three CCU2C (CIN -> COUT) -> core.fdiv.y (bit 11); core.fdiv.y -> core.fdiv.z directly; the
-    wrapper's ``wrap_out`` behind a LUT4 of core.fdiv.z and core.a's first LUT (left out)."""
+    wrapper's ``wrap_out`` behind a LUT4 of core.fdiv.z and core.a's first LUT."""
     core = {
         "ffa": _ff(1, 2), "l1": _cell("LUT4", {"A": 2}, {"Z": 3}), "l2": _cell("LUT4", {"A": 3}, {"Z": 4}),
         "l3": _cell("LUT4", {"A": 4, "B": 2}, {"Z": 20}),
@@ -48,7 +48,7 @@ def test_levels_per_endpoint_and_start_module():
     assert ("core.fdiv.z", "core.fdiv") not in paths    # a wire: no level
     assert census.group("core.fdiv.x") == "core.fdiv" and census.group("core.a") == "core"
     assert census.group("core.fdiv_tag.valid") == "core" and census.group("wrap_out") == ""
-    assert not [k for k in paths if k[0] == "wrap_out"]
+    assert paths[("wrap_out", "core.fdiv")] == 1 and paths[("wrap_out", "core")] == 2
 
 
 def test_report_lists_the_path_between_modules(capsys, tmp_path):
