@@ -240,7 +240,7 @@ def test_link_grows_the_microcode_memory():
 
 @pytest.mark.slow
 def test_binary64_puma_program_grows_and_runs():
-    """The binary64 PUMA 560 prescribed program is longer than 4096 words (CORDIC latency 98): it is
+    """The binary64 PUMA 560 prescribed program is longer than 4096 words (the folded CORDIC): it is
     linked for an 8192-word microcode memory and runs on the ISS as the graph predicts."""
     p = run_sequence("prescribed", "puma560", "binary64")
     n = sum(e.compiled.stats["instructions"] for e in p.linked.entries.values())
