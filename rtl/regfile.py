@@ -11,7 +11,8 @@ stages (D and R of ``rtl/sequencer.py``).
   I is exactly "the register as it is at the start of the issue cycle".
 * a debug read for the host: ``dbg_addr`` is registered like a read address (it borrows the last
   read port while ``dbg_en`` is high; the core raises it only while idle, when no operand read
-  matters) and ``dbg_data`` is the register's value in the next cycle.
+  matters) and ``dbg_data`` is the register's value in the next cycle, from the live bank without
+  the write-through (no write lands while the core is idle).
 
 Implementation: a *live-value table* (LVT) multi-port memory built from one-write, one-read RAMs,
 the organisation that maps to FPGA distributed RAM (ECP5 ``TRELLIS_DPR16X4``: 16 words x 4 bits,
@@ -179,9 +180,11 @@ class RegFile(wiring.Component):
                     rp = mem.read_port(domain="comb")
                     m.d.comb += rp.addr.eq(r_addr[k][p])
                 bank_out[p][k] = rp.data
-        for k in range(self.n_read):
-            self._read_port(m, k, wt_en, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
-        m.d.comb += self.dbg_data.eq(self.rd_data[last])
+        stored = [self._read_port(m, k, wt_en, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
+                  for k in range(self.n_read)]
+        # the debug read takes the live bank without the write-through: it is valid only while the
+        # core is idle (dbg_en), when the drain has ended and no write lands
+        m.d.comb += self.dbg_data.eq(stored[last])
         return m
 
     def _read_port(self, m, k, wt_en, live, r_addr, banks):
@@ -197,6 +200,7 @@ class RegFile(wiring.Component):
         value = Signal(self.width, name=f"rd{k}_value")
         m.d.comb += value.eq(_one_hot_or(hits + [(nohit, stored)]))
         m.d.comb += self.rd_data[k].eq(value)
+        return stored
 
 
 def _any(terms):
