@@ -359,6 +359,9 @@ def sim_top(fmt, ucode_depth, dmem_depth):
             self.rap = RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth, gated_units=gateable_units(fmt))
             self.rst_req = Signal()
             self.raw = ClockDomain("raw", reset_less=True)
+            # the primary bus inputs, registered into the RAP's own
+            self.bus_in = {n: Signal.like(getattr(self.rap, n), name=n)
+                           for n in ("bus_addr", "bus_wdata", "bus_we", "bus_re")}
 
         def elaborate(self, platform):
             m = Module()
@@ -373,7 +376,6 @@ def sim_top(fmt, ucode_depth, dmem_depth):
 
     top = SimTop()
     r = top.rap
-    top.bus_in = {n: Signal.like(getattr(r, n), name=n) for n in ("bus_addr", "bus_wdata", "bus_we", "bus_re")}
     ports = [top.raw.clk, top.rst_req, *top.bus_in.values(), r.bus_rdata, r.done]
     return top, ports
 

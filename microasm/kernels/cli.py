@@ -350,11 +350,12 @@ def report_data(robot, fmt="binary32", clock_mhz=DEFAULT_CLOCK_MHZ, kernels=REPO
             entry["solve_div"] = split["solve"]["div"]
         table.append(entry)
     period = sum(rows[k]["cycles"] for k in PER_PERIOD if k in rows)
-    one = _period_work(robot, fmt)
+    per_period = {"kernels": list(PER_PERIOD), "cycles": period, "time_us": round(period / clock_mhz, 3)}
+    if all(k in rows for k in PER_PERIOD):        # the same period in one schedule (a compile of its own)
+        one = _period_work(robot, fmt)
+        per_period.update(one_schedule_cycles=one, one_schedule_time_us=round(one / clock_mhz, 3))
     return {"robot": robot.name, "format": fmt, "clock_mhz": clock_mhz, "kernels": rows, "table1": table,
-            "controller_split": split,
-            "per_period": {"kernels": list(PER_PERIOD), "cycles": period, "time_us": round(period / clock_mhz, 3),
-                           "one_schedule_cycles": one, "one_schedule_time_us": round(one / clock_mhz, 3)}}
+            "controller_split": split, "per_period": per_period}
 
 
 def _period_work(robot, fmt):
