@@ -207,8 +207,10 @@ class RAP(wiring.Component):
         m.submodules.dmem = self.dmem = DataMemory(self.fmt.width, self.dmem_depth)
         m.submodules.alu = self.alu = AddressALU()
         self.wport = {name: k for k, name in enumerate(WRITE_PORTS)}
+        # port A's early view (``_early``) only for a unit whose result lands in its issue cycle
+        early = (self.wport["a"],) if any(self.lat[u] == 1 for u in A_UNITS) else ()
         m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS),
-                                            banks=isa.REGFILE_BANKS[self.fmt.name], early=(self.wport["a"],))
+                                            banks=isa.REGFILE_BANKS[self.fmt.name], early=early)
         self.fcc = Signal(name="fcc_q")
         if self.gated_units:          # the falling edge that takes the gated clocks' enables
             m.domains.gate_n = ClockDomain("gate_n", reset_less=True, local=True)
@@ -307,6 +309,15 @@ class RAP(wiring.Component):
         field = getattr(word, f"{_slot_prefix(ops[0].slot)}_op")
         return Cat(*(field == o.op for o in ops)).any()
 
+    def _i_holds(self, uname):
+        """The word in I holds an operation of unit ``uname``: the decode of the word in R,
+        registered.  While I is valid its word is the one R held in the cycle before (``_advance``
+        of ``rtl/sequencer.py`` loads both), and the flag is used only with ``i_valid`` (in ``issue``
+        or ``_early``), so the issue selects and port A's early valids start at a flip-flop."""
+        flag = Signal(name=f"i_{uname}_holds")
+        self._m.d.sync += flag.eq(self._selects(uname, self.seq.r_insn))
+        return flag
+
     def _unit_operands(self, uname):
         """Unit ``uname``'s own copy of its slot's operation, rounding field and two operands
         (``{"op", "rm", "s1", "s2"}``), loaded in R (the word's fields, the register file's read)
@@ -384,7 +395,7 @@ class RAP(wiring.Component):
         out, writes = [], []
         for uname in A_UNITS:
             ops = self._unit_ops(uname)
-            is_op = self._selects(uname, iw)
+            is_op = self._i_holds(uname)
             sel = self._issue(uname, is_op)
             unit = self._start_unit(uname, sel)
             if unit is None:
@@ -409,11 +420,12 @@ class RAP(wiring.Component):
     def _port_a(self, writes):
         """Port A: one register write per cycle.  ``writes`` (valid, early valid, dest, data) lowest
         priority first; of those landing together the last valid one is written, the others are
-        lost (their IEEE flags still count: ``_flags``).  The selector is built twice: on the valids
-        for the banks, on the early valids (:meth:`_early`) for the register file's write-through."""
+        lost (their IEEE flags still count: ``_flags``).  With a latency-1 unit on the port the
+        selector is built twice: on the valids for the banks, on the early valids (:meth:`_early`)
+        for the register file's write-through."""
         rf, k = self.rf, self.wport["a"]
-        for view, (en, addr, wdata) in enumerate(((rf.wr_en, rf.wr_addr, rf.wr_data),
-                                                  (rf.wt_en, rf.wt_addr, rf.wt_data))):
+        views = [(rf.wr_en, rf.wr_addr, rf.wr_data)] + [(rf.wt_en, rf.wt_addr, rf.wt_data)] * bool(rf.early)
+        for view, (en, addr, wdata) in enumerate(views):
             valid, dest, data = Const(0, 1), Const(0, 6), Const(0, self.fmt.width)
             for w in writes:
                 v, d, x = w[view], w[2], w[3]
@@ -422,7 +434,7 @@ class RAP(wiring.Component):
 
     def _mul_slot(self):
         m, iw = self._m, self.seq.i_insn
-        sel = self._issue("fmul", self._selects("fmul", iw))
+        sel = self._issue("fmul", self._i_holds("fmul"))
         unit = self._start_unit("fmul", sel)
         if unit is None:
             return []
@@ -439,7 +451,7 @@ class RAP(wiring.Component):
     def _divider(self):
         """Divide/sqrt (port D): not pipelined; a new operation abandons the one in flight."""
         m, iw = self._m, self.seq.i_insn
-        sel = self._issue("fdiv", self._selects("fdiv", iw))
+        sel = self._issue("fdiv", self._i_holds("fdiv"))
         unit = self._start_unit("fdiv", sel)
         if unit is None:
             return None
@@ -454,7 +466,7 @@ class RAP(wiring.Component):
     def _cordic(self):
         """CORDIC (ports C and C2: SINCOS writes its cosine through C2)."""
         m, iw = self._m, self.seq.i_insn
-        sel = self._issue("cordic", self._selects("cordic", iw))
+        sel = self._issue("cordic", self._i_holds("cordic"))
         unit = self._start_unit("cordic", sel)
         if unit is None:
             return None

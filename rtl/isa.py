@@ -430,7 +430,7 @@ UNITS = {
     "fadd": Unit("fadd", WritePort.A, True, _both(7), _both(1), "IEEE add/subtract"),
     "fcmp": Unit("fcmp", WritePort.A, True, _both(2), _both(1),
                  "compare (writes the FP condition, no register) and min/max"),
-    "fsgn": Unit("fsgn", WritePort.A, True, _both(1), _both(1), "abs, neg, copysign, move"),
+    "fsgn": Unit("fsgn", WritePort.A, True, _both(2), _both(1), "abs, neg, copysign, move"),
     "fcvt": Unit("fcvt", WritePort.A, True, _both(5), _both(1), "int32/float and format conversions"),
     "fmul": Unit("fmul", WritePort.M, True, {"binary32": 7, "binary64": 8}, _both(1), "IEEE multiply"),
     "fdiv": Unit("fdiv", WritePort.D, False, _FDIV, _FDIV,   # not pipelined: issue interval = latency

@@ -64,11 +64,14 @@ def land_together(ops):
     return words
 
 
-# port A over-subscribed: fadd, fcvt, a compare and fsgn land together (fsgn's write survives, the
-# compare writes fcc), then fadd and min (min's survives)
+# port A over-subscribed: fadd, fcvt and fsgn land together (fsgn's write survives); fadd, fcvt and a
+# compare (the compare writes fcc and takes no port: fcvt's write survives); fadd and min (min's
+# survives).  fcmp and fsgn, of one latency and one slot, never land together.
 PORT_A_PILEUP = (
     land_together([(AOp.ADD, "fadd", dict(a_d=10, a_s1=1, a_s2=2)), (AOp.FTOI, "fcvt", dict(a_d=11, a_s1=4)),
-                   (AOp.CLT, "fcmp", dict(a_s1=1, a_s2=2)), (AOp.MOV, "fsgn", dict(a_d=12, a_s1=3))])
+                   (AOp.MOV, "fsgn", dict(a_d=12, a_s1=3))])
+    + land_together([(AOp.ADD, "fadd", dict(a_d=15, a_s1=2, a_s2=2)), (AOp.FTOI, "fcvt", dict(a_d=16, a_s1=3)),
+                     (AOp.CLT, "fcmp", dict(a_s1=1, a_s2=2))])
     + land_together([(AOp.ADD, "fadd", dict(a_d=13, a_s1=1, a_s2=3)), (AOp.MIN, "fcmp", dict(a_d=14, a_s1=3, a_s2=4))]))
 
 def loop_body(n, count):
@@ -278,8 +281,8 @@ def test_port_a_oversubscribed_loses_results(results):
     still 0), the surviving ones and the compare's fcc are written."""
     refs, _ = results
     r = refs[[n for n, _ in RUNS].index("port_a_oversubscribed")]
-    assert [r.fregs[k] for k in (7, 10, 11, 13)] == [0] * 4
-    assert (r.fregs[8], r.fregs[12], r.fregs[14], r.fcc) == (f32(4.5), DATA[2], DATA[3], True)
+    assert [r.fregs[k] for k in (10, 11, 13, 15)] == [0] * 4
+    assert (r.fregs[8], r.fregs[12], r.fregs[14], r.fregs[16], r.fcc) == (f32(4.5), DATA[2], DATA[3], 3, True)
 
 
 def test_halt_reasons_covered(results):

@@ -84,12 +84,16 @@ def test_latency_bounds_of_the_issues():
 
 def test_write_priority_tables():
     # every write port once; port A's units are exactly the units on port A, listed lowest priority
-    # first with strictly falling latency, so "the later-issued operation wins" (rule 4) holds
+    # first with falling latency, so "the later-issued operation wins" (rule 4) holds: two units of
+    # equal latency (fcmp, fsgn) are in one slot, so their results never land in one cycle
     assert sorted(p.name for p in isa.WRITE_PRIORITY) == sorted(p.name for p in isa.WritePort)
     assert set(isa.PORT_A_UNITS) == {u for u, info in isa.UNITS.items() if info.port == isa.WritePort.A}
+    slots = {o.unit: o.slot for o in isa.OPS}
     for fmt in isa.FORMATS:
         lats = [isa.latency(u, fmt) for u in isa.PORT_A_UNITS]
-        assert all(a > b for a, b in zip(lats, lats[1:])), (fmt, lats)
+        assert all(a >= b for a, b in zip(lats, lats[1:])), (fmt, lats)
+        for u, v in zip(isa.PORT_A_UNITS, isa.PORT_A_UNITS[1:]):
+            assert isa.latency(u, fmt) > isa.latency(v, fmt) or slots[u] == slots[v], (fmt, u, v)
 
 
 def test_formats():
