@@ -115,14 +115,14 @@ def test_gateable_units_follow_the_isa():
         want = tuple(n for n, u in isa.UNITS.items() if n in available_units() and u.latency[fmt] >= 2
                      and isa.issue_interval(n, fmt) in (1, isa.latency(n, fmt)))
         assert gateable_units(fmt) == want
-        assert "fsgn" not in want and "fadd" in want and "fdiv" in want
+        assert ("fsgn" in want) == (isa.latency("fsgn", fmt) >= 2) and "fadd" in want and "fdiv" in want
     assert ("cordic" in gateable_units("binary64")) == (isa.CORDIC_INTERVAL["binary64"] == 1)
 
 
 @pytest.mark.filterwarnings("ignore:.*created but never used")
 def test_gated_units_rejected():
     from rtl.core import gateable_units
-    for fmt, names in (("binary32", ("fsgn",)), ("binary32", ("fadd", "alu"))):
+    for fmt, names in (("binary32", ("store",)), ("binary32", ("fadd", "alu"))):
         bad = ", ".join(repr(n) for n in names if n not in gateable_units(fmt))
         with pytest.raises(ValueError) as info:
             RAP(fmt, gated_units=names)

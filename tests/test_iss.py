@@ -121,7 +121,11 @@ def test_divider_abandons_operation_in_flight():
 
 def test_write_priority_when_two_results_land_together():
     # unchecked: a load and a move landing on f5 in one cycle: port L wins over port A
-    src = DATA + "ld f1, [one]\nld f2, [two]\nnop\nld f5, [three]\nmov f5, f2\nnop\nhalt\n"
+    gap = L["load"] - L["fsgn"]
+    assert gap >= 0
+    both = ("ld f5, [three] | mov f5, f2\n" if gap == 0
+            else "ld f5, [three]\n" + "nop\n" * (gap - 1) + "mov f5, f2\n")
+    src = DATA + "ld f1, [one]\nld f2, [two]\nnop\n" + both + "nop\nhalt\n"
     r = run(asm(src, check=False))
     assert r.fregs[5] == f32(3.0)
 
@@ -137,15 +141,19 @@ def _land_together(ops):
 
 
 def test_port_a_takes_one_write_per_cycle():
-    # unchecked: add, ftoi, a compare and abs land in one cycle: port A writes abs (fsgn, the
-    # highest priority of isa.PORT_A_UNITS), add's and ftoi's results are lost but ftoi's NX counts;
-    # the compare writes fcc, not a register, and does not take port A
-    data = DATA.replace(".text\n", "tenth: .float 0.1\n.text\n")
-    src = data + "ld f1, [one]\nld f2, [two]\nld f3, [tenth]\nnop\n" + _land_together(
-        [("add f4, f1, f2", "fadd"), ("ftoi f5, f3", "fcvt"), ("clt f1, f2", "fcmp"), ("abs f6, f2", "fsgn")])
+    # unchecked: add, ftoi and abs land in one cycle: port A writes abs (fsgn, the highest priority
+    # of isa.PORT_A_UNITS), add's and ftoi's results are lost but ftoi's NX counts; add, ftoi and a
+    # compare land together: the compare writes fcc, not a register, and does not take port A, so
+    # ftoi's result is written; add and max: max's (fcmp and fsgn, of one latency and one slot,
+    # never land together)
+    data = DATA.replace(".text\n", "twohalf: .float 2.5\n.text\n")
+    src = data + "ld f1, [one]\nld f2, [two]\nld f3, [twohalf]\nnop\n" + _land_together(
+        [("add f4, f1, f2", "fadd"), ("ftoi f5, f3", "fcvt"), ("abs f6, f2", "fsgn")])
+    src += _land_together([("add f9, f1, f2", "fadd"), ("ftoi f10, f2", "fcvt"), ("clt f1, f2", "fcmp")])
     src += _land_together([("add f7, f1, f2", "fadd"), ("max f8, f1, f2", "fcmp")]) + "halt\n"
     r = run(asm(src, check=False))
-    assert (r.fregs[4], r.fregs[5], r.fregs[6], r.fcc) == (0, 0, f32(2.0), True)
+    assert (r.fregs[4], r.fregs[5], r.fregs[6]) == (0, 0, f32(2.0))
+    assert (r.fregs[9], r.fregs[10], r.fcc) == (0, 2, True)
     assert (r.fregs[7], r.fregs[8]) == (0, f32(2.0))
     assert r.flags == isa.Flag.NX
 
