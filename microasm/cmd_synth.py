@@ -31,6 +31,9 @@ def register(subparsers):
     p.add_argument("--interval", type=_int, default=None, metavar="R",
                    help="build the unit at issue interval R instead of rtl/isa.py's (the CORDIC folds its "
                         "iteration stages by R); with --unit core, the core's CORDIC")
+    p.add_argument("--banks", default=None, choices=isa.REGFILE_BANK_KINDS,
+                   help="with --unit core or core-nounits: build the register file's banks in distributed "
+                        "RAM (lutram) or block RAM (bram) instead of rtl/isa.py's choice for the format")
     p.add_argument("--hierarchy", action="store_true",
                    help="keep the module hierarchy (synth_ecp5 -noflatten) and print the cells per submodule")
     p.add_argument("--no-pnr", dest="pnr", action="store_false",
@@ -77,6 +80,8 @@ def check_args(args):
         raise UsageError("--latency needs a unit (not the core) and a value of at least 1")
     if args.interval is not None and (args.unit not in (*isa.UNITS, "core") or args.interval < 1):
         raise UsageError("--interval needs a unit or the core (its CORDIC) and a value of at least 1")
+    if args.banks is not None and args.unit not in ("core", synth.CORE_NOUNITS):
+        raise UsageError("--banks needs the core (--unit core or core-nounits)")
     if not 1 <= args.freq <= 500:
         raise UsageError(f"--freq must be from 1 to 500 MHz, not {args.freq:g}")
     missing = synth.missing_tools()
@@ -91,7 +96,8 @@ def _synth(args):
         result = synth.run(args.unit, args.format, device=args.device, package=args.package, speed=args.speed,
                            freq=args.freq, build_dir=args.build_dir, seed=args.seed,
                            synth_options=args.synth_options, latency=args.latency, interval=args.interval,
-                           hierarchy=args.hierarchy, pnr=args.pnr, pnr_options=args.pnr_options)
+                           hierarchy=args.hierarchy, pnr=args.pnr, pnr_options=args.pnr_options,
+                           banks=args.banks)
     except synth.FlowError as exc:
         raise UsageError(str(exc)) from None
     if args.json:

@@ -142,6 +142,26 @@ def build_target(target, fmt, latency=None):
         raise FlowError(str(exc).splitlines()[0]) from None
 
 
+class with_banks:
+    """Context manager: the register file's banks in format ``fmt`` built as ``banks``
+    (``isa.REGFILE_BANK_KINDS``; None: rtl/isa.py's ``REGFILE_BANKS``)."""
+
+    def __init__(self, fmt, banks):
+        if banks is not None and banks not in isa.REGFILE_BANK_KINDS:
+            raise FlowError(f"register-file banks must be one of {', '.join(isa.REGFILE_BANK_KINDS)}, not {banks!r}")
+        self.fmt, self.banks = fmt, banks
+
+    def __enter__(self):
+        self.saved = isa.REGFILE_BANKS[self.fmt]
+        if self.banks is not None:
+            isa.REGFILE_BANKS[self.fmt] = self.banks
+        return self
+
+    def __exit__(self, *exc):
+        isa.REGFILE_BANKS[self.fmt] = self.saved
+        return False
+
+
 class with_latency:
     """Context manager: ``isa.UNITS[unit]`` with ``latency`` and/or issue ``interval`` in format
     ``fmt`` (None: unchanged; a non-pipelined unit's interval follows its latency)."""
@@ -367,6 +387,7 @@ class Result:
     command: str = ""
     latency: int | None = None                     # the unit's latency in this build
     interval: int | None = None                    # the unit's issue interval in this build
+    banks: str | None = None                       # the core's register-file banks in this build
     modules: dict = field(default_factory=dict)    # --hierarchy: submodule -> {column: count}
 
     def as_dict(self):
@@ -413,9 +434,10 @@ def lut_cells(cells):
 
 def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed=8, freq=100.0,
         build_dir=None, seed=1, nice=True, synth_options="", latency=None, interval=None,
-        hierarchy=False, pnr=True, pnr_options="", component=None):
+        hierarchy=False, pnr=True, pnr_options="", component=None, banks=None):
     """Synthesise, place and route ``target`` (at ``latency`` and issue ``interval``, default
-    rtl/isa.py's; for the core, ``interval`` is its CORDIC's); return a :class:`Result`.
+    rtl/isa.py's; for the core, ``interval`` is its CORDIC's, ``banks`` its register file's banks);
+    return a :class:`Result`.
     ``hierarchy`` keeps the module hierarchy (``synth_ecp5 -noflatten``) and reports the cells per
     submodule; ``pnr=False`` stops after yosys (no Fmax); ``pnr_options`` are extra nextpnr
     options (e.g. ``--router router2``).  ``component`` builds that Amaranth component in the
@@ -432,6 +454,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
         raise FlowError(f"speed grade must be one of {', '.join(map(str, SPEEDS))}, not {speed}")
     if not 1 <= freq <= 500:
         raise FlowError(f"frequency must be from 1 to 500 MHz, not {freq}")
+    if banks is not None and target not in ("core", CORE_NOUNITS):
+        raise FlowError("register-file banks apply to the core, not to a unit")
     yosys, nextpnr = _tool(TOOLS[0]), _tool(TOOLS[1])
     dev = DEVICES[device]
     build = Path(build_dir or Path("sim_out") / "synth" / f"{target}-{fmt}-{device}")
@@ -439,7 +463,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
 
     dut = target.replace("-", "_")
     folded = interval if target == "core" else None          # the core's CORDIC at interval R
-    with with_latency(target, fmt, latency, None if folded else interval), with_latency("cordic", fmt, None, folded):
+    with with_latency(target, fmt, latency, None if folded else interval), with_latency("cordic", fmt, None, folded), \
+            with_banks(fmt, banks):
         top = wrap(component if component is not None else build_target(target, fmt, latency), dut)
         chain = top.chain_width
         vtext = verilog.convert(top, name="top", emit_src=False)
@@ -471,18 +496,21 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
                   nextpnr_utilisation=rep["utilisation"],
                   seconds={"yosys": round(t_yosys, 1), "nextpnr": round(t_pnr, 1)},
                   command=_command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr,
-                                   pnr_options),
+                                   pnr_options, banks),
                   latency=latency if latency is not None else (isa.latency(target, fmt) if target in isa.UNITS
                                                                else None),
                   interval=interval if interval is not None else (isa.issue_interval(target, fmt)
                                                                   if target in isa.UNITS else None),
+                  banks=(banks or isa.REGFILE_BANKS[fmt]) if target in ("core", CORE_NOUNITS) else None,
                   modules=modules)
 
 
-def _command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr, pnr_options=""):
+def _command(target, fmt, device, package, speed, freq, latency, interval, hierarchy, pnr, pnr_options="",
+             banks=None):
     """The ``microasm synth`` command line that reproduces a run."""
     extra = [f"--latency {latency}" if latency is not None else "",
              f"--interval {interval}" if interval is not None else "",
+             f"--banks {banks}" if banks is not None else "",
              "--hierarchy" if hierarchy else "", "" if pnr else "--no-pnr",
              f"--pnr-options '{pnr_options}'" if pnr_options else ""]
     return " ".join([f"microasm synth --unit {target} --format {fmt} --device {device} --package {package} "

@@ -194,7 +194,8 @@ def test_parse_modules_sums_each_submodule_tree():
     (["--unit", "core", "--latency", "3"], "--latency needs a unit (not the core)"),
     (["--unit", "core-nounits", "--latency", "3"], "--latency needs a unit (not the core)"),
     (["--unit", "core-nounits", "--interval", "2"], "--interval needs a unit or the core (its CORDIC)"),
-    (["--unit", "cordic", "--interval", "0"], "--interval needs a unit or the core (its CORDIC)")])
+    (["--unit", "cordic", "--interval", "0"], "--interval needs a unit or the core (its CORDIC)"),
+    (["--unit", "fadd", "--banks", "bram"], "--banks needs the core (--unit core or core-nounits)")])
 def test_cli_interval_and_latency_need_a_unit(argv, said, capsys):
     assert main(["synth", *argv]) == 2
     err = capsys.readouterr().err
@@ -216,6 +217,24 @@ def test_core_interval_folds_its_cordic(monkeypatch):
     assert seen == [11] and isa.issue_interval("cordic", "binary32") == before
 
 
+@pytest.mark.parametrize("banks", isa.REGFILE_BANK_KINDS)
+def test_core_banks_option_builds_that_register_file(monkeypatch, banks):
+    """``--unit core --banks KIND`` builds the core with that register-file bank kind (and
+    rtl/isa.py as it was afterwards)."""
+    seen = []
+    real = synth.build_target
+    monkeypatch.setattr(synth, "build_target", lambda t, f, lat=None: seen.append(isa.REGFILE_BANKS[f])
+                        or real("fsgn", f))
+    monkeypatch.setattr(synth, "_tool", lambda name: name)
+    monkeypatch.setattr(synth, "_run", lambda *a, **k: (_ for _ in ()).throw(synth.FlowError("stop here")))
+    before = dict(isa.REGFILE_BANKS)
+    with pytest.raises(synth.FlowError, match="stop here"):
+        synth.run("core", "binary32", banks=banks, build_dir="sim_out/synth/test-core-banks", pnr=False)
+    assert seen == [banks] and isa.REGFILE_BANKS == before
+    with pytest.raises(synth.FlowError, match="register-file banks apply to the core, not to a unit"):
+        synth.run("fadd", "binary32", banks=banks, pnr=False)
+
+
 def test_command_line_reproduces_the_options():
     cmd = synth._command("cordic", "binary32", "LFE5U-85F", "CABGA381", 8, 100.0, 32, 2, True, False,
                          "--router router2")
@@ -224,6 +243,8 @@ def test_command_line_reproduces_the_options():
         assert part in cmd
     assert "--interval" not in synth._command("core", "binary32", "LFE5U-85F", "CABGA381", 8, 100.0,
                                               None, None, False, True)
+    assert "--banks bram" in synth._command("core", "binary32", "LFE5U-45F", "CABGA381", 8, 100.0,
+                                            None, 2, False, True, "", "bram")
 
 
 @pytest.mark.fpga
