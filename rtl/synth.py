@@ -192,7 +192,9 @@ class with_latency:
 
 def wrap(dut, name):
     """A component with ports ``sin`` -> shift register -> every input of ``dut``, and every output
-    of ``dut`` XOR-reduced -> one flip-flop -> ``sout``.  ``dut`` becomes submodule ``name``."""
+    of ``dut`` -> a flip-flop per bit (``wrap_q``: what a user of the outputs, e.g. the board's host
+    bridge, takes them into) -> XOR-reduced -> one flip-flop -> ``sout``.  ``dut`` becomes submodule
+    ``name``.  ``chain_width`` and ``out_width`` count the wrapper's flip-flops."""
     from amaranth.hdl import Cat, Module, Signal
     from amaranth.lib import wiring
     from amaranth.lib.wiring import In, Out
@@ -213,13 +215,15 @@ def wrap(dut, name):
             for s in ins:
                 m.d.comb += s.eq(chain[pos:pos + len(s)])
                 pos += len(s)
+            out_q = Signal(self.out_width, name="wrap_q")
             out_ff = Signal(name="wrap_out")
-            m.d.sync += out_ff.eq(Cat(*outs).xor())
+            m.d.sync += [out_q.eq(Cat(*outs)), out_ff.eq(out_q.xor())]
             m.d.comb += self.sout.eq(out_ff)
             return m
 
     w = Wrapper()
     w.chain_width = sum(len(getattr(dut, n)) for n, mb in dut.signature.members.items() if mb.flow == In)
+    w.out_width = sum(len(getattr(dut, n)) for n, mb in dut.signature.members.items() if mb.flow != In)
     return w
 
 
@@ -317,7 +321,7 @@ def register_name(cell, registers=None, start=False):
     shift register (yosys names those flip-flops after the unit signal they drive), and ``sout`` is
     the wrapper's output flip-flop."""
     name = _base_name(cell)
-    if name == "sout" or name.startswith("wrap_out"):
+    if name == "sout" or name.startswith("wrap_out") or name.startswith("wrap_q"):
         return "wrapper output flip-flop"
     if name.startswith("wrap_chain") or (start and registers is not None and name not in registers):
         return f"input shift register -> {name}"
@@ -466,7 +470,7 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     with with_latency(target, fmt, latency, None if folded else interval), with_latency("cordic", fmt, None, folded), \
             with_banks(fmt, banks):
         top = wrap(component if component is not None else build_target(target, fmt, latency), dut)
-        chain = top.chain_width
+        chain = top.chain_width + top.out_width
         vtext = verilog.convert(top, name="top", emit_src=False)
     (build / "top.v").write_text(vtext)
     options = (synth_options + " -noflatten").strip() if hierarchy else synth_options
@@ -475,7 +479,7 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
     (build / "synth.ys").write_text(script)
     t_yosys = _run([yosys, "-q", "-l", "yosys.log", "synth.ys"], build, "yosys.out", nice)
     cells = parse_stat((build / "stat.json").read_text())
-    cells["FF"] = max(0, cells["FF"] - chain - 1)      # the wrapper's shift register and output FF
+    cells["FF"] = max(0, cells["FF"] - chain - 1)      # the wrapper's shift register and output FFs
     modules = parse_modules((build / "stat.json").read_text(), dut) if hierarchy else {}
     rep, t_pnr = {"fmax": None, "path": None, "utilisation": {}}, 0.0
     if pnr:

@@ -74,10 +74,13 @@ def test_wrapper_counts_unit_inputs():
     unit = FPCompare(isa.BINARY32)
     w = synth.wrap(unit, "fcmp")
     ins = sum(len(getattr(unit, n)) for n, m in unit.signature.members.items() if m.flow.name == "In")
+    outs = sum(len(getattr(unit, n)) for n, m in unit.signature.members.items() if m.flow.name == "Out")
     assert w.chain_width == ins == 2 * 32 + isa.FIELD["a_op"].width + 2 + 1 + 1
+    assert w.out_width == outs == 1 + 32 + 5 + 1          # o_valid, o_result, o_flags, o_fcc
     from amaranth.back import verilog
     regs = synth.verilog_registers(verilog.convert(w, name="top", emit_src=False))
-    assert {"wrap_chain", "sout", "fcmp.o_result"} <= regs
+    assert {"wrap_chain", "wrap_q", "sout", "fcmp.o_result"} <= regs
+    assert synth.register_name("wrap_q_TRELLIS_FF_Q_3") == "wrapper output flip-flop"
 
 
 def test_format_table_names_the_path():
