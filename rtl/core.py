@@ -363,10 +363,14 @@ class RAP(wiring.Component):
     def _tags(self, uname, tag, n):
         """``tag`` delayed by ``n`` stages (a unit's write tag); a gated unit's clock runs in every
         cycle in which one of the line's stages holds an operation (:meth:`_gate_clock`)."""
+        return self._tag_line(uname, tag, n)[-1]
+
+    def _tag_line(self, uname, tag, n):
+        """:meth:`_tags`' whole delay line: [``tag``, delayed by 1 .. ``n``]."""
         line = _delay_line(self._m, tag, n, f"{uname}_tag")
         if uname in self.gated_units:
             self._gate_clock(uname, Cat(*(t.valid for t in line)).any())
-        return line[-1]
+        return line
 
     def _gate_clock(self, uname, active):
         """The gated clock of unit ``uname`` (domain ``g_<unit>``): the core's clock in the cycles
@@ -406,10 +410,13 @@ class RAP(wiring.Component):
             m.d.comb += [tag.valid.eq(sel), tag.dest.eq(iw.a_d)]
             if cmp_ops:
                 m.d.comb += tag.cmp.eq(Cat(*(iw.a_op == o for o in cmp_ops)).any())
-            t = self._tags(uname, tag, L - 1)
+            line = self._tag_line(uname, tag, L - 1)
+            t = line[-1]
             # a zero-delay tag's write (L = 1) as the write-through sees it: from i_valid, not issue
             early = self._early(uname, is_op) if L == 1 else t.valid
-            writes.append((t.valid & ~t.cmp, early & ~t.cmp, t.dest, unit.o_result))
+            # next cycle's write (the last tag register's input), for the registered selector
+            nxt = (line[-2].valid & ~line[-2].cmp, line[-2].dest) if L >= 2 else None
+            writes.append((t.valid & ~t.cmp, early & ~t.cmp, t.dest, unit.o_result, nxt))
             if cmp_ops:
                 with m.If(t.valid & t.cmp):
                     m.d.sync += self.fcc.eq(unit.o_fcc)
@@ -418,12 +425,15 @@ class RAP(wiring.Component):
         return out
 
     def _port_a(self, writes):
-        """Port A: one register write per cycle.  ``writes`` (valid, early valid, dest, data) lowest
-        priority first; of those landing together the last valid one is written, the others are
-        lost (their IEEE flags still count: ``_flags``).  With a latency-1 unit on the port the
-        selector is built twice: on the valids for the banks, on the early valids (:meth:`_early`)
-        for the register file's write-through."""
+        """Port A: one register write per cycle.  ``writes`` (valid, early valid, dest, data, and
+        the next cycle's (valid, dest) or None for a latency-1 unit) lowest priority first; of
+        those landing together the last valid one is written, the others are lost (their IEEE
+        flags still count: ``_flags``).  Without a latency-1 unit the selector is registered
+        (:meth:`_port_a_registered`); with one it is built twice: on the valids for the banks, on
+        the early valids (:meth:`_early`) for the register file's write-through."""
         rf, k = self.rf, self.wport["a"]
+        if all(w[4] is not None for w in writes):
+            return self._port_a_registered(writes)
         views = [(rf.wr_en, rf.wr_addr, rf.wr_data)] + [(rf.wt_en, rf.wt_addr, rf.wt_data)] * bool(rf.early)
         for view, (en, addr, wdata) in enumerate(views):
             valid, dest, data = Const(0, 1), Const(0, 6), Const(0, self.fmt.width)
@@ -431,6 +441,27 @@ class RAP(wiring.Component):
                 v, d, x = w[view], w[2], w[3]
                 valid, dest, data = valid | v, Mux(v, d, dest), Mux(v, x, data)
             self._m.d.comb += [en[k].eq(valid), addr[k].eq(dest), wdata[k].eq(data)]
+
+    def _port_a_registered(self, writes):
+        """Port A when every unit on it has a register stage (latency >= 2): the selector works on
+        the next cycle's writes (each tag line's last register input) and is registered, so the
+        write comes from flip-flops: a one-hot select per unit and the destination.  The same
+        write in the same cycle as the selector on the tags (the last tag registers load their
+        inputs in every cycle); the data is an AND-OR of the units' results."""
+        m, rf, k = self._m, self.rf, self.wport["a"]
+        sel = [Signal(name=f"port_a_sel{j}") for j in range(len(writes))]
+        dest = Signal(6, name="port_a_dest")
+        nxt_dest = Const(0, 6)
+        for j, w in enumerate(writes):           # lowest priority first: a later valid one wins
+            v, d = w[4]
+            later = [x[4][0] for x in writes[j + 1:]]
+            m.d.sync += sel[j].eq(v & ~_any_of(later) if later else v)
+            nxt_dest = Mux(v, d, nxt_dest)
+        m.d.sync += dest.eq(nxt_dest)
+        data = Const(0, self.fmt.width)
+        for j, w in enumerate(writes):
+            data = data | Mux(sel[j], w[3], 0)
+        m.d.comb += [rf.wr_en[k].eq(Cat(*sel).any()), rf.wr_addr[k].eq(dest), rf.wr_data[k].eq(data)]
 
     def _mul_slot(self):
         m, iw = self._m, self.seq.i_insn
@@ -666,6 +697,10 @@ class RAP(wiring.Component):
             m.d.comb += sig.eq(value)
             probes[name] = sig
         self.probes = probes
+
+
+def _any_of(values):
+    return Cat(*values).any()
 
 
 def _slot_prefix(slot):

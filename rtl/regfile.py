@@ -157,7 +157,6 @@ class RegFile(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         en = self._resolve_priority(m, self.wr_en, self.wr_addr, "we")
-        wt_en = self._resolve_priority(m, self.wt_en, self.wt_addr, "wt") if self.early else en
         addrs = list(self.rd_addr)
         last = self.n_read - 1
         shared = Signal.like(self.rd_addr[last], name="rd_addr_shared")
@@ -180,23 +179,27 @@ class RegFile(wiring.Component):
                     rp = mem.read_port(domain="comb")
                     m.d.comb += rp.addr.eq(r_addr[k][p])
                 bank_out[p][k] = rp.data
-        stored = [self._read_port(m, k, wt_en, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
+        stored = [self._read_port(m, k, codes[k], r_addr[k], [bank_out[p][k] for p in range(self.n_write)])
                   for k in range(self.n_read)]
         # the debug read takes the live bank without the write-through: it is valid only while the
         # core is idle (dbg_en), when the drain has ended and no write lands
         m.d.comb += self.dbg_data.eq(stored[last])
         return m
 
-    def _read_port(self, m, k, wt_en, live, r_addr, banks):
+    def _read_port(self, m, k, live, r_addr, banks):
         """R stage of read port ``k``: the live bank, then the write-through of this cycle's write
         (as the ``wt_*`` view gives it)."""
         stored = Signal(self.width, name=f"rd{k}_reg")
         # a multiplexer tree on the LVT code; codes from n_write up ("never written") read 0
         inputs = banks + [Const(0, self.width)] * ((1 << len(live)) - len(banks))
         m.d.comb += stored.eq(_select(inputs, live))
-        # write-through: at most one surviving write targets the register (priority resolved)
-        hits = [(wt_en[p] & (self.wt_addr[p] == r_addr[p]), self.wt_data[p]) for p in range(self.n_write)]
-        nohit = ~_any([h for h, _ in hits])
+        # write-through: of this cycle's writes to the register the highest-priority port's, which
+        # is the one the banks take (``_resolve_priority``); decided on the hits themselves, so the
+        # compares between the write ports' addresses are not on the read's path
+        raw = [self.wt_en[p] & (self.wt_addr[p] == r_addr[p]) for p in range(self.n_write)]
+        hits = [(raw[p] & ~_any(raw[p + 1:]) if p + 1 < self.n_write else raw[p], self.wt_data[p])
+                for p in range(self.n_write)]
+        nohit = ~_any(raw)
         value = Signal(self.width, name=f"rd{k}_value")
         m.d.comb += value.eq(_one_hot_or(hits + [(nohit, stored)]))
         m.d.comb += self.rd_data[k].eq(value)
