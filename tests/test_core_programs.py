@@ -303,3 +303,26 @@ def test_cycle_limit_stops_the_fsgn_chain_at_each_word(results):
     for r in runs:
         if first <= r.halt_pc < first + len(FSGN_CHAIN):
             assert r.fregs[5 + r.halt_pc - first] == 0
+
+
+@pytest.mark.slow
+def test_fsgn_at_latency_1_equals_the_iss():
+    """A build with fsgn at latency 1 (combinational: its result reaches the register file's
+    write-through in its issue cycle, through port A's early view and combinational selector)
+    equals the ISS at that latency: the fsgn chain stopped at each word, and port A over-subscribed
+    (fsgn landing with fcmp's result, since their latencies then differ)."""
+    from rtl.synth import with_latency
+    with with_latency("fsgn", "binary32", 1):
+        lat = {u: isa.latency(u) for u in isa.UNITS}
+        assert lat["fsgn"] == 1 < lat["fcmp"]
+        gap = [NOP] * (lat["fcmp"] - lat["fsgn"] - 1)
+        both = [W(a_op=AOp.MAX, a_d=11, a_s1=1, a_s2=2), *gap, W(a_op=AOp.NEG, a_d=12, a_s1=3)]
+        runs = [("fsgn_chain", {"cycle_limit": n}) for n in FSGN_LIMITS] + [("fsgn_chain", {})]
+        images = [img(PROGRAMS[n]) for n, _ in runs] + [img(LOADS + both + [HALT])]
+        kws = [kw for _, kw in runs] + [{}]
+        refs = [iss.run(im, **kw) for im, kw in zip(images, kws)]
+        outs = engines.run_batch_amaranth([engines.HarnessJob(im, **kw) for im, kw in zip(images, kws)])
+    assert isa.latency("fsgn") == LAT["fsgn"]
+    for r, o in zip(refs, outs):
+        assert o.state() == r.state()
+    assert refs[-1].fregs[11] == 0 and refs[-1].fregs[12] == f32(-3.0)    # max lost, neg written
