@@ -14,7 +14,8 @@ D     sum of the partial products = |x| 2/pi mod 4 (rows of non-overlapping prod
       bits' carry, then the high bits' add -- when the latency leaves a second cycle for it)
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
 F     normalise t; choose the datapath mode and x0, y0, z0
-C1..  N/2 CORDIC stages, two iterations each (constant shifts, per-mode angle table)
+C1..  N/IPC CORDIC stages, IPC iterations each (constant shifts, per-mode angle table; IPC = 1
+      when the latency holds the N stages, else 2: :func:`iterations_per_stage`)
 P1    select magnitudes per quadrant/op, exponent constants (subnormal test bound, subnormal shift,
       exponent field base: from the exponent alone), leading-zero count, subnormal test
       (split in two -- magnitudes and constants, then the bit length -- when the latency leaves a
@@ -41,9 +42,12 @@ from amaranth.lib.wiring import In, Out
 from rtl import cordic_params as g
 from rtl import isa
 
-__all__ = ["Cordic", "IPC"]
+__all__ = ["Cordic", "IPC_CHOICES", "core_registers", "iterations_per_stage"]
 
-IPC = 2   # CORDIC iterations per pipeline stage
+# CORDIC iterations per pipeline stage of the fully pipelined unit, fewest first: a build takes the
+# first whose registers fit in its latency (one 55-bit iteration per stage in binary32 from latency
+# 53; two chained iterations per stage held the whole unit to 96.9-98.3 MHz, docs/fpga.md)
+IPC_CHOICES = (1, 2)
 # window bits per partial product of stage C, one MULT18X18D wide: alone on an LFE5U-85F-8 a
 # 24 x 18 product meets 141 MHz, 24 x 26 111 MHz, 24 x 52 87 MHz (docs/fpga.md, CORDIC)
 PP_BITS = 18
@@ -80,6 +84,23 @@ def _sra(v, k):
     return ((v.as_unsigned() >> k) | Mux(v[w - 1], top, 0)).as_signed()
 
 
+def core_registers(n, step):
+    """The datapath minimum's registers (L - 1): A-F, ``n / step`` iteration stages, P1, P2."""
+    return 6 + n // step + 2
+
+
+def iterations_per_stage(fmt, latency, interval=1):
+    """Iterations per cycle of each CORDIC stage at ``latency`` and issue ``interval``: folded
+    (``interval`` > 1), ``fold_step``; fully pipelined, the first of :data:`IPC_CHOICES` that
+    divides N and whose :func:`core_registers` fit in ``latency - 1`` (the last if none: the
+    latency is then below every minimum, which :class:`Cordic` refuses)."""
+    P = g.params(fmt)
+    if interval > 1:
+        return P.fold_step
+    fits = [k for k in IPC_CHOICES if P.N % k == 0 and latency - 1 >= core_registers(P.N, k)]
+    return fits[0] if fits else IPC_CHOICES[-1]
+
+
 class Cordic(wiring.Component):
     def __init__(self, fmt=isa.BINARY32):
         if isinstance(fmt, str):
@@ -90,9 +111,9 @@ class Cordic(wiring.Component):
         # folding: each physical CORDIC stage runs ``interval`` groups of ``step`` iterations of
         # one operation, a group per cycle
         self.interval = isa.issue_interval("cordic", fmt.name)
-        self.step = IPC if self.interval == 1 else self.P.fold_step
+        self.step = iterations_per_stage(fmt, self.latency, self.interval)
         groups = self.P.N // self.step
-        self.core_regs = 6 + groups + 2
+        self.core_regs = core_registers(self.P.N, self.step)
         if groups % self.interval:
             self._MustUse__silence = True
             raise ValueError(f"cordic issue interval {self.interval} must divide the {groups} iteration "
@@ -102,9 +123,9 @@ class Cordic(wiring.Component):
         # ... then stage D (the reduction's compression | its final add)
         self.split_p1 = self.latency - 1 > self.core_regs
         self.split_d = self.latency - 1 > self.core_regs + 1
-        if self.P.N % IPC or self.latency - 1 < self.core_regs:
+        if self.P.N % self.step or self.latency - 1 < self.core_regs:
             self._MustUse__silence = True      # never elaborated: no "unused elaboratable" warning
-        if self.P.N % IPC:
+        if self.P.N % self.step:
             raise ValueError("CORDIC iteration count must be a multiple of IPC")
         if self.latency - 1 < self.core_regs:
             raise ValueError(f"cordic latency {self.latency} below the minimum {self.core_regs + 1} "
@@ -173,16 +194,17 @@ class Cordic(wiring.Component):
 
     def _iterations(self, m, d, meta):
         """Stage F's register ``d`` (unregistered values) and the N CORDIC iterations.  Fully
-        pipelined (``interval`` = 1): IPC per cycle, one stage per IPC.  Folded: ``self.stages``
+        pipelined (``interval`` = 1): ``self.step`` (IPC) per cycle, one stage per IPC.  Folded: ``self.stages``
         physical stages that each run ``interval`` cycles of ``self.step`` iterations of one
         operation (``rtl.cordic_params``: ``fold_step``), so an operation spends N / step cycles in
         them and a new one may enter every ``interval`` cycles."""
         if self.interval == 1:
             s = self._stage(d)
-            for g0 in range(self.P.N // IPC):
+            st = self.step
+            for g0 in range(self.P.N // st):
                 cur = (s["x"], s["y"], s["z"])
-                for i in range(IPC):
-                    cur = self._rotate(m, cur, s["mode"], [g0 * IPC + i], None)
+                for i in range(st):
+                    cur = self._rotate(m, cur, s["mode"], [g0 * st + i], None)
                 s = self._stage(dict({k: s[k] for k in meta}, x=cur[0], y=cur[1], z=cur[2]))
             return s
         return self._folded(m, d, meta)

@@ -19,7 +19,7 @@ from amaranth.sim import Simulator
 
 from golden import cordic as g
 from rtl import isa
-from rtl.cordic import Cordic
+from rtl.cordic import IPC_CHOICES, Cordic, core_registers, iterations_per_stage
 from rtl.fpu import engines
 
 XOp = isa.XOp
@@ -160,17 +160,20 @@ def test_amaranth_sim_back_to_back(monkeypatch, fmt):
             assert r2 == e2, (c, hex(r2), hex(e2))
 
 
+@pytest.mark.parametrize("ipc", IPC_CHOICES)
 @pytest.mark.parametrize("extra", [0, 1, pytest.param(2, marks=pytest.mark.slow)])
-def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra):
-    """At the datapath minimum P1 is one stage; one cycle more splits it; more adds delay
-    registers: exact latency and golden bits each way."""
+def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra, ipc):
+    """At the datapath minimum of IPC iterations per stage P1 is one stage; one cycle more splits
+    it; more adds delay registers: exact latency and golden bits each way, at each IPC."""
     import dataclasses
     fmt = isa.BINARY32
-    base = Cordic(fmt)
-    base._MustUse__silence = True
     spec = isa.UNITS["cordic"]
-    lat = base.core_regs + 1 + extra
-    monkeypatch.setitem(isa.UNITS, "cordic", dataclasses.replace(spec, latency={**spec.latency, fmt.name: lat}))
+    lat = core_registers(g.params(fmt).N, ipc) + 1 + extra
+    monkeypatch.setitem(isa.UNITS, "cordic", dataclasses.replace(spec, latency={**spec.latency, fmt.name: lat},
+                                                                 interval={**spec.interval, fmt.name: 1}))
+    dut = Cordic(fmt)
+    dut._MustUse__silence = True
+    assert dut.step == ipc and (dut.split_p1, dut.split_d) == (extra >= 1, extra >= 2)
     cases = case_list(fmt, 48, seed=11 + extra)
     got_lat, outs = _simulate(fmt, list(cases))
     assert got_lat == lat and len(outs) == len(cases)
@@ -180,6 +183,19 @@ def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra):
         assert (r1, fl) == (e1, ef), (c, hex(r1), hex(e1), fl, ef)
         if e2 is not None:
             assert r2 == e2, (c, hex(r2), hex(e2))
+
+
+@pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
+def test_iterations_per_stage_follow_the_latency(fmt):
+    """The fewest iterations per stage whose registers fit in L - 1; folded builds keep fold_step."""
+    P = g.params(fmt)
+    for ipc in IPC_CHOICES:
+        lo = core_registers(P.N, ipc) + 1              # the smallest latency of this plan
+        assert iterations_per_stage(fmt, lo) == ipc
+        if ipc != IPC_CHOICES[-1]:                     # below it, the next plan (fewer registers)
+            assert iterations_per_stage(fmt, lo - 1) > ipc
+    assert iterations_per_stage(fmt, 10 ** 3) == IPC_CHOICES[0]
+    assert iterations_per_stage(fmt, 10 ** 3, interval=2) == P.fold_step
 
 
 @pytest.mark.parametrize("interval", [2, pytest.param(11, marks=pytest.mark.slow)])

@@ -6,6 +6,7 @@ import sys
 import pytest
 
 from rtl import cordic_params, isa
+from rtl.cordic import core_registers, iterations_per_stage
 
 from .conftest import ROOT
 
@@ -63,16 +64,23 @@ def test_every_op_has_a_unit_and_latency():
         assert op.slot in isa.SLOT_PREFIX
 
 
+def _cordic_bound(fmt, issue4):
+    """Issue 4's CORDIC bound at two iterations per stage, else the registers of the build's plan
+    (its iterations per stage from its latency and issue interval) + 2 splits + 1."""
+    ipc = iterations_per_stage(fmt, isa.latency("cordic", fmt), isa.issue_interval("cordic", fmt))
+    return issue4 if ipc == 2 else core_registers(cordic_params.params(fmt).N, ipc) + 3
+
+
 def test_latency_bounds_of_the_issues():
     # issue 10: the pipeline depths of the ECP5 timing closure (docs/fpga.md), binary32 / binary64:
     # add <= 7 / 7, mul <= 7 / 8, convert <= 5 / 5, compare <= 2, div/sqrt <= 19 / 35;
-    # issue 4: CORDIC <= 32 / 60; issue 10 lets binary64's folded CORDIC run one iteration per
-    # cycle for the clock (docs/fpga.md): its 88 iterations alone then take 88 cycles, so its bound
-    # is its registers plus one (L - 1 registers): A-F (6), the iterations (N / fold_step), P1 split
-    # in two, stage D split in two (the reduction's add, for the clock), P2 (P3 is unregistered)
-    cp = cordic_params.params("binary64")
-    c64 = 60 if isa.issue_interval("cordic", "binary64") == 1 or cp.fold_step == 2 else 6 + cp.N // cp.fold_step + 5
-    bounds = {"fadd": (7, 7), "fmul": (7, 8), "fcvt": (5, 5), "fcmp": (2, 2), "fdiv": (19, 35), "cordic": (32, c64)}
+    # issue 4: CORDIC <= 32 / 60 at two iterations per stage; issue 10 lets the CORDIC run one
+    # iteration per cycle for the clock (docs/fpga.md: binary64 folded, binary32 fully pipelined
+    # from latency 53): its N iterations alone then take N cycles, so its bound follows its
+    # registers plus one (L - 1 registers): A-F (6), the iterations (N / IPC), P1 split in two,
+    # stage D split in two (the reduction's add, for the clock), P2 (P3 is unregistered)
+    bounds = {"fadd": (7, 7), "fmul": (7, 8), "fcvt": (5, 5), "fcmp": (2, 2), "fdiv": (19, 35),
+              "cordic": (_cordic_bound("binary32", 32), _cordic_bound("binary64", 60))}
     for unit, (b32, b64) in bounds.items():
         assert isa.latency(unit, "binary32") <= b32 and isa.latency(unit, "binary64") <= b64
     for unit in ("fadd", "fmul", "fcvt", "fcmp", "cordic"):       # fully pipelined by default
