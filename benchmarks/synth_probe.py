@@ -6,7 +6,7 @@
 
 ``cordic``: the CORDIC of ``rtl/cordic.py`` as built, every stage (A-F, P1-P3) in place, but with
 G of its physical iteration stages instead of all of them (binary32 at latency 32: 22 of two
-iterations, from latency 53: 44 of one; binary64 at its default issue interval 11: 8 folded
+iterations, from latency 54: 44 of one; binary64 at its default issue interval 11: 8 folded
 stages of 11 iterations): its
 non-iteration paths and one stage's, in a design a fifth of the size.  Its results are not the
 CORDIC's function (the iterations stop early); it exists only for the timing report.

@@ -15,7 +15,7 @@ D     sum of the partial products = |x| 2/pi mod 4 (rows of non-overlapping prod
 E     quadrant and reduced argument t; tiny-r test and leading-zero count of |t|
 F     normalise t; choose the datapath mode and x0, y0, z0
 C1..  N/IPC CORDIC stages, IPC iterations each (constant shifts, per-mode angle table; IPC = 1
-      when the latency holds the N stages, else 2: :func:`iterations_per_stage`)
+      when the latency holds the N stages and the P1 split, else 2: :func:`iterations_per_stage`)
 P1    select magnitudes per quadrant/op, exponent constants (subnormal test bound, subnormal shift,
       exponent field base: from the exponent alone), leading-zero count, subnormal test
       (split in two -- magnitudes and constants, then the bit length -- when the latency leaves a
@@ -42,11 +42,12 @@ from amaranth.lib.wiring import In, Out
 from rtl import cordic_params as g
 from rtl import isa
 
-__all__ = ["Cordic", "IPC_CHOICES", "core_registers", "iterations_per_stage"]
+__all__ = ["Cordic", "IPC_CHOICES", "core_registers", "iterations_per_stage", "min_latency"]
 
 # CORDIC iterations per pipeline stage of the fully pipelined unit, fewest first: a build takes the
-# first whose registers fit in its latency (one 55-bit iteration per stage in binary32 from latency
-# 53; two chained iterations per stage held the whole unit to 96.9-98.3 MHz, docs/fpga.md)
+# first whose minimum latency (:func:`min_latency`) it reaches (one 55-bit iteration per stage in
+# binary32 from latency 54; two chained iterations per stage held the whole unit to 96.9-98.3 MHz,
+# docs/fpga.md)
 IPC_CHOICES = (1, 2)
 # window bits per partial product of stage C, one MULT18X18D wide: alone on an LFE5U-85F-8 a
 # 24 x 18 product meets 141 MHz, 24 x 26 111 MHz, 24 x 52 87 MHz (docs/fpga.md, CORDIC)
@@ -89,15 +90,23 @@ def core_registers(n, step):
     return 6 + n // step + 2
 
 
+def min_latency(n, ipc):
+    """The smallest latency of the plan of ``ipc`` iterations per stage (of ``n``): its
+    :func:`core_registers` + 1, and below the most iterations per stage the P1 split too (P1
+    unsplit is the slower path: 80.6 MHz in the one-group probe at latency 53, 106.3 MHz split at
+    54, against 96.9-98.3 MHz for the whole unit at two iterations per stage; docs/fpga.md)."""
+    return core_registers(n, ipc) + 1 + (ipc != IPC_CHOICES[-1])
+
+
 def iterations_per_stage(fmt, latency, interval=1):
     """Iterations per cycle of each CORDIC stage at ``latency`` and issue ``interval``: folded
     (``interval`` > 1), ``fold_step``; fully pipelined, the first of :data:`IPC_CHOICES` that
-    divides N and whose :func:`core_registers` fit in ``latency - 1`` (the last if none: the
-    latency is then below every minimum, which :class:`Cordic` refuses)."""
+    divides N and whose :func:`min_latency` ``latency`` reaches (the last if none: the latency is
+    then below every minimum, which :class:`Cordic` refuses)."""
     P = g.params(fmt)
     if interval > 1:
         return P.fold_step
-    fits = [k for k in IPC_CHOICES if P.N % k == 0 and latency - 1 >= core_registers(P.N, k)]
+    fits = [k for k in IPC_CHOICES if P.N % k == 0 and latency >= min_latency(P.N, k)]
     return fits[0] if fits else IPC_CHOICES[-1]
 
 

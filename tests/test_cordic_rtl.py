@@ -19,7 +19,7 @@ from amaranth.sim import Simulator
 
 from golden import cordic as g
 from rtl import isa
-from rtl.cordic import IPC_CHOICES, Cordic, core_registers, iterations_per_stage
+from rtl.cordic import IPC_CHOICES, Cordic, core_registers, iterations_per_stage, min_latency
 from rtl.fpu import engines
 
 XOp = isa.XOp
@@ -163,17 +163,19 @@ def test_amaranth_sim_back_to_back(monkeypatch, fmt):
 @pytest.mark.parametrize("ipc", IPC_CHOICES)
 @pytest.mark.parametrize("extra", [0, 1, pytest.param(2, marks=pytest.mark.slow)])
 def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra, ipc):
-    """At the datapath minimum of IPC iterations per stage P1 is one stage; one cycle more splits
-    it; more adds delay registers: exact latency and golden bits each way, at each IPC."""
+    """At two iterations per stage's minimum P1 is one stage, one cycle more splits it; one
+    iteration per stage starts with P1 split; then stage D splits, then delay registers: exact
+    latency and golden bits each way, at each IPC."""
     import dataclasses
     fmt = isa.BINARY32
     spec = isa.UNITS["cordic"]
-    lat = core_registers(g.params(fmt).N, ipc) + 1 + extra
+    lat = min_latency(g.params(fmt).N, ipc) + extra
+    splits = (ipc != IPC_CHOICES[-1]) + extra            # P1's split first, then D's
     monkeypatch.setitem(isa.UNITS, "cordic", dataclasses.replace(spec, latency={**spec.latency, fmt.name: lat},
                                                                  interval={**spec.interval, fmt.name: 1}))
     dut = Cordic(fmt)
     dut._MustUse__silence = True
-    assert dut.step == ipc and (dut.split_p1, dut.split_d) == (extra >= 1, extra >= 2)
+    assert dut.step == ipc and (dut.split_p1, dut.split_d) == (splits >= 1, splits >= 2)
     cases = case_list(fmt, 48, seed=11 + extra)
     got_lat, outs = _simulate(fmt, list(cases))
     assert got_lat == lat and len(outs) == len(cases)
@@ -187,11 +189,12 @@ def test_amaranth_sim_follows_a_longer_isa_latency(monkeypatch, extra, ipc):
 
 @pytest.mark.parametrize("fmt", FMTS, ids=lambda f: f.name)
 def test_iterations_per_stage_follow_the_latency(fmt):
-    """The fewest iterations per stage whose registers fit in L - 1; folded builds keep fold_step."""
+    """The fewest iterations per stage whose registers (with the P1 split below the most) fit in
+    L - 1; folded builds keep fold_step."""
     P = g.params(fmt)
     for ipc in IPC_CHOICES:
-        lo = core_registers(P.N, ipc) + 1              # the smallest latency of this plan
-        assert iterations_per_stage(fmt, lo) == ipc
+        lo = core_registers(P.N, ipc) + 1 + (ipc != IPC_CHOICES[-1])   # this plan's smallest latency
+        assert min_latency(P.N, ipc) == lo and iterations_per_stage(fmt, lo) == ipc
         if ipc != IPC_CHOICES[-1]:                     # below it, the next plan (fewer registers)
             assert iterations_per_stage(fmt, lo - 1) > ipc
     assert iterations_per_stage(fmt, 10 ** 3) == IPC_CHOICES[0]
