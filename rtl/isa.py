@@ -435,7 +435,9 @@ UNITS = {
     "fmul": Unit("fmul", WritePort.M, True, {"binary32": 7, "binary64": 8}, _both(1), "IEEE multiply"),
     "fdiv": Unit("fdiv", WritePort.D, False, _FDIV, _FDIV,   # not pipelined: issue interval = latency
                  "divide and square root, radix-4 digit recurrence"),
-    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 32, "binary64": 99}, CORDIC_INTERVAL,
+    # binary32 54: one iteration per stage (6 + 44 + 2 registers, P1 split; rtl/cordic.py
+    # iterations_per_stage), 111.6 MHz whole unit; at 31-53 two per stage, 96.9-98.3 MHz (docs/fpga.md)
+    "cordic": Unit("cordic", WritePort.C, True, {"binary32": 54, "binary64": 99}, CORDIC_INTERVAL,
                    "circular CORDIC: sin, cos, sincos, atan2"),
     "load": Unit("load", WritePort.L, True, _both(2), _both(1), "data memory to register"),
     "store": Unit("store", None, True, _both(1), _both(1), "register to data memory"),

@@ -264,10 +264,18 @@ def test_cordic_probe_keeps_every_stage_with_fewer_groups():
     assert f"p{probe.latency - 1}_r1_s" in text and "p3_pp5" in text   # P3's input register, C's 6th product
 
 
-@pytest.mark.parametrize("argv,said", [(["cordic", "--groups", "0"], "--groups must be from 1 to 22"),
+def _cordic_stages():
+    from rtl.cordic import Cordic
+    c = Cordic("binary32")
+    c._MustUse__silence = True
+    return c.stages
+
+
+@pytest.mark.parametrize("argv,said", [(["cordic", "--groups", "0"], "--groups must be from 1 to {stages} "),
                                        (["product", "0", "18"], "product widths")])
 def test_probe_misuse_is_one_line_and_status_2(argv, said, capsys):
     from benchmarks.synth_probe import main
+    said = said.format(stages=_cordic_stages())     # the physical iteration stages of the default build
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert said in err and err.count("\n") == 1
