@@ -73,9 +73,9 @@ def group(fmt, index):
     from rtl.cordic import Cordic
     c = Cordic(fmt)
     c._MustUse__silence = True           # only its _rotate is used
-    ipc = c.step
-    if c.interval != 1 or not 0 <= index < c.P.N // ipc:
-        raise ValueError(f"--index must be from 0 to {c.P.N // ipc - 1} for a fully pipelined {fmt}, not {index}")
+    ipc = c.step                         # folded builds: fold_step iterations, unfolded here
+    if not 0 <= index < c.P.N // ipc:
+        raise ValueError(f"--index must be from 0 to {c.P.N // ipc - 1} for {fmt}, not {index}")
     w = c.P.W
 
     class Group(wiring.Component):

@@ -46,8 +46,8 @@ __all__ = ["Cordic", "IPC_CHOICES", "core_registers", "iterations_per_stage", "m
 
 # CORDIC iterations per pipeline stage of the fully pipelined unit, fewest first: a build takes the
 # first whose minimum latency (:func:`min_latency`) it reaches (one 55-bit iteration per stage in
-# binary32 from latency 54; two chained iterations per stage held the whole unit to 96.9-98.3 MHz,
-# docs/fpga.md)
+# binary32 from latency 54: 111.6 MHz whole unit; two chained iterations per stage held it to
+# 96.9-98.3 MHz, docs/fpga.md)
 IPC_CHOICES = (1, 2)
 # window bits per partial product of stage C, one MULT18X18D wide: alone on an LFE5U-85F-8 a
 # 24 x 18 product meets 141 MHz, 24 x 26 111 MHz, 24 x 52 87 MHz (docs/fpga.md, CORDIC)

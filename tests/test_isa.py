@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from rtl import cordic_params, isa
-from rtl.cordic import core_registers, iterations_per_stage
+from rtl.cordic import IPC_CHOICES, core_registers, iterations_per_stage
 
 from .conftest import ROOT
 
@@ -68,7 +68,7 @@ def _cordic_bound(fmt, issue4):
     """Issue 4's CORDIC bound at two iterations per stage, else the registers of the build's plan
     (its iterations per stage from its latency and issue interval) + 2 splits + 1."""
     ipc = iterations_per_stage(fmt, isa.latency("cordic", fmt), isa.issue_interval("cordic", fmt))
-    return issue4 if ipc == 2 else core_registers(cordic_params.params(fmt).N, ipc) + 3
+    return issue4 if ipc == IPC_CHOICES[-1] else core_registers(cordic_params.params(fmt).N, ipc) + 3
 
 
 def test_latency_bounds_of_the_issues():
@@ -76,7 +76,7 @@ def test_latency_bounds_of_the_issues():
     # add <= 7 / 7, mul <= 7 / 8, convert <= 5 / 5, compare <= 2, div/sqrt <= 19 / 35;
     # issue 4: CORDIC <= 32 / 60 at two iterations per stage; issue 10 lets the CORDIC run one
     # iteration per cycle for the clock (docs/fpga.md: binary64 folded, binary32 fully pipelined
-    # from latency 53): its N iterations alone then take N cycles, so its bound follows its
+    # from latency 54): its N iterations alone then take N cycles, so its bound follows its
     # registers plus one (L - 1 registers): A-F (6), the iterations (N / IPC), P1 split in two,
     # stage D split in two (the reduction's add, for the clock), P2 (P3 is unregistered)
     bounds = {"fadd": (7, 7), "fmul": (7, 8), "fcvt": (5, 5), "fcmp": (2, 2), "fdiv": (19, 35),

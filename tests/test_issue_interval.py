@@ -159,8 +159,10 @@ def test_rtl_core_with_folded_cordic_equals_the_iss(folded):
     from rtl.cordic import Cordic
     unit = Cordic(FMT)
     unit._MustUse__silence = True                 # built for its parameters only
-    assert unit.interval == folded and unit.stages * folded == unit.P.N // 2
-    image = assemble_text(program(folded), "p.uasm", ucode_depth=64, dmem_depth=16)
+    assert unit.interval == folded and unit.stages * folded == unit.P.N // unit.P.fold_step
+    text = program(folded)                        # its length follows the CORDIC latency
+    n = len(assemble_text(text, "p.uasm").ucode)
+    image = assemble_text(text, "p.uasm", ucode_depth=max(64, 1 << (n - 1).bit_length()), dmem_depth=16)
     ref = ISS(image).run()
     (out,) = engines.run_batch_amaranth([engines.HarnessJob(image)])
     assert out.state() == ref.state()
