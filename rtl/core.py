@@ -108,14 +108,19 @@ def _delay_line(m, value, n, name):
 
 def gateable_units(fmt):
     """The units whose clock a simulation build may gate by their activity (``RAP(gated_units=)``):
-    those with at least one register stage that are fully pipelined (issue interval 1) or not
-    pipelined (issue interval = latency: the divider), whose every result depends only on its own
-    operation's inputs, so a unit that holds no operation may stop.  (A folded CORDIC's stages
-    keep state between operations: not gated.)"""
+    those with at least two register stages (latency ``GATE_MIN_LATENCY`` or more) that are fully
+    pipelined (issue interval 1) or not pipelined (issue interval = latency: the divider), whose
+    every result depends only on its own operation's inputs, so a unit that holds no operation may
+    stop.  (A folded CORDIC's stages keep state between operations: not gated.  A unit of one
+    register stage, fcmp or fsgn, costs Verilator more in its gate than its idle stage saves:
+    14.33 M instructions per PUMA 560 period gated, 14.10 M not, ``benchmarks/bench_verilator_work.py``.)"""
     fmt = check_format(fmt)
     return tuple(name for name, u in isa.UNITS.items()
-                 if name in available_units() and u.latency[fmt.name] >= 2
+                 if name in available_units() and u.latency[fmt.name] >= GATE_MIN_LATENCY
                  and u.interval[fmt.name] in (1, u.latency[fmt.name]))
+
+
+GATE_MIN_LATENCY = 3
 
 
 def check_gated(fmt, names):

@@ -110,12 +110,13 @@ def test_engine_argument_checks():
 
 def test_gateable_units_follow_the_isa():
     """The units a simulation build may gate: from the ISA's latencies and issue intervals alone."""
-    from rtl.core import available_units, gateable_units
+    from rtl.core import GATE_MIN_LATENCY, available_units, gateable_units
+    assert GATE_MIN_LATENCY == 3             # two register stages: fcmp and fsgn (one) are not gated
     for fmt in isa.FORMATS:
-        want = tuple(n for n, u in isa.UNITS.items() if n in available_units() and u.latency[fmt] >= 2
+        want = tuple(n for n, u in isa.UNITS.items() if n in available_units() and u.latency[fmt] >= 3
                      and isa.issue_interval(n, fmt) in (1, isa.latency(n, fmt)))
         assert gateable_units(fmt) == want
-        assert ("fsgn" in want) == (isa.latency("fsgn", fmt) >= 2) and "fadd" in want and "fdiv" in want
+        assert ("fsgn" in want) == (isa.latency("fsgn", fmt) >= 3) and "fadd" in want and "fdiv" in want
     assert ("cordic" in gateable_units("binary64")) == (isa.CORDIC_INTERVAL["binary64"] == 1)
 
 
