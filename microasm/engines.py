@@ -340,6 +340,9 @@ def _harness_files(fmt, ucode_depth, dmem_depth):
 
 
 _VERILOG_CACHE = {}
+# the Verilator model's register-file banks (:func:`sim_top`): binary64 keeps block RAM (its
+# distributed-RAM banks would be 2,688 DPR16X4; the model is measured with block RAM)
+SIM_BANKS = {"binary32": "lutram", "binary64": "bram"}
 
 
 def sim_top(fmt, ucode_depth, dmem_depth):
@@ -349,14 +352,19 @@ def sim_top(fmt, ucode_depth, dmem_depth):
     every next-state expression; the sequencer takes START and the CSR writes from the bus) is
     evaluated again by Verilator at every ``eval()``, both clock edges (its input-combinational
     phase); behind a register it runs once per edge.  The units whose clock may be gated
-    (:func:`rtl.core.gateable_units`) are gated: an idle pipeline is not evaluated."""
+    (:func:`rtl.core.gateable_units`) are gated: an idle pipeline is not evaluated.  The register
+    file's banks are ``SIM_BANKS`` whatever the FPGA build takes (the same values in the same
+    cycles, ``rtl/regfile.py``): distributed-RAM banks read at the registered address cost the
+    model less than block-RAM ones (binary32: 14.10 M against 15.22 M instructions per PUMA 560
+    period, ``benchmarks/bench_verilator_work.py``)."""
     from amaranth.hdl import ClockDomain, ClockSignal, Elaboratable, Module, Signal
 
     from rtl.core import RAP, gateable_units
 
     class SimTop(Elaboratable):
         def __init__(self):
-            self.rap = RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth, gated_units=gateable_units(fmt))
+            self.rap = RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth, gated_units=gateable_units(fmt),
+                           banks=SIM_BANKS[fmt.name])
             self.rst_req = Signal()
             self.raw = ClockDomain("raw", reset_less=True)
             # the primary bus inputs, registered into the RAP's own

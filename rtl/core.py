@@ -186,8 +186,13 @@ class RAP(wiring.Component):
     clock is gated by their activity, so a simulator skips an idle pipeline (``_gate_clock``)."""
 
     def __init__(self, fmt="binary32", ucode_depth=isa.DEFAULT_UCODE_DEPTH, dmem_depth=isa.DEFAULT_DMEM_DEPTH,
-                 gated_units=()):
+                 gated_units=(), banks=None):
         self.fmt = check_format(fmt)
+        # the register file's banks (isa.REGFILE_BANK_KINDS; default the format's isa.REGFILE_BANKS):
+        # both kinds give the same values in the same cycles (rtl/regfile.py)
+        if banks is not None and banks not in isa.REGFILE_BANK_KINDS:
+            raise ValueError(f"RAP: banks must be one of {', '.join(isa.REGFILE_BANK_KINDS)}, not {banks!r}")
+        self.banks = isa.REGFILE_BANKS[self.fmt.name] if banks is None else banks
         self.ucode_depth = check_depth("ucode_depth", ucode_depth)
         self.dmem_depth = check_depth("dmem_depth", dmem_depth)
         self.gated_units = check_gated(self.fmt, gated_units)
@@ -215,7 +220,7 @@ class RAP(wiring.Component):
         # port A's early view (``_early``) only for a unit whose result lands in its issue cycle
         early = (self.wport["a"],) if any(self.lat[u] == 1 for u in A_UNITS) else ()
         m.submodules.rf = self.rf = RegFile(self.fmt.width, len(READ_PORTS), len(WRITE_PORTS),
-                                            banks=isa.REGFILE_BANKS[self.fmt.name], early=early)
+                                            banks=self.banks, early=early)
         self.fcc = Signal(name="fcc_q")
         if self.gated_units:          # the falling edge that takes the gated clocks' enables
             m.domains.gate_n = ClockDomain("gate_n", reset_less=True, local=True)

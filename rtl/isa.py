@@ -419,9 +419,11 @@ CORDIC_INTERVAL = {"binary32": 1, "binary64": 11}
 # How the f-register file's banks are built (rtl/regfile.py): "lutram" (distributed RAM, read
 # asynchronously in R) or "bram" (block RAM, read synchronously from D).  Both give the same
 # values in the same cycles.  binary64 takes block RAM: its 42 banks of 64 x 64 bits need 2,688
-# DPR16X4, 10,752 distributed-RAM LUTs, more than the LFE5U-85F's 10,455 (docs/fpga.md).
+# DPR16X4, 10,752 distributed-RAM LUTs, more than the LFE5U-85F's 10,455 (docs/fpga.md).  binary32
+# too: the whole core placed and routed at 83.13 MHz with block-RAM banks against 62.23 MHz with
+# distributed RAM, and with them it fits the LFE5U-45F at CORDIC interval 2 (docs/fpga.md).
 REGFILE_BANK_KINDS = ("lutram", "bram")
-REGFILE_BANKS = {"binary32": "lutram", "binary64": "bram"}
+REGFILE_BANKS = {"binary32": "bram", "binary64": "bram"}
 
 
 _FDIV = {"binary32": 19, "binary64": 35}

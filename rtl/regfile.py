@@ -58,9 +58,10 @@ The banks (``banks``, ``isa.REGFILE_BANKS`` per format) are either
   than an LFE5U-85F has.
 
 Priority is resolved before the banks, so at most one port writes a register in a cycle and
-the LVT entry names exactly the bank holding the current value.  Why binary32 keeps distributed
-RAM: a 64-word bank uses 1/8 of a DP16KD (512 x 36), and the distributed-RAM core is the one
-measured on the board (``docs/fpga.md``).
+the LVT entry names exactly the bank holding the current value.  Both formats take block RAM
+in the FPGA build (``isa.REGFILE_BANKS``; binary32: 83.13 MHz against 62.23 with distributed RAM,
+``docs/fpga.md``), although a 64-word bank uses 1/8 of a DP16KD (512 x 36); the binary32
+Verilator model keeps distributed RAM (``microasm.engines.SIM_BANKS``: less work per cycle).
 """
 
 from amaranth.hdl import Const, Module, Mux, Signal, unsigned

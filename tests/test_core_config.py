@@ -143,3 +143,18 @@ def test_verilator_model_gates_its_units():
         assert f"assign g_{name}_clk = clk & {name}_clock_en;" in sim
     top = engines.verilog_text("binary32")
     assert "clock_en" not in top and "g_fadd_clk" not in top
+
+
+@pytest.mark.filterwarnings("ignore:.*created but never used")
+def test_register_file_banks_checked_and_chosen():
+    """RAP(banks=) takes a bank kind of isa.REGFILE_BANK_KINDS (default the format's
+    isa.REGFILE_BANKS); the Verilator model's wrapper takes engines.SIM_BANKS."""
+    from microasm import engines
+    with pytest.raises(ValueError) as info:
+        RAP("binary32", banks="flops")
+    assert str(info.value) == "RAP: banks must be one of lutram, bram, not 'flops'"
+    del info
+    for fmt in isa.FORMATS:
+        assert RAP(fmt).banks == isa.REGFILE_BANKS[fmt]
+        assert engines.sim_top(isa.FORMATS[fmt], 64, 64)[0].rap.banks == engines.SIM_BANKS[fmt]
+    gc.collect()
