@@ -9,8 +9,8 @@ unit and the core, which crosses the chip when the two are placed apart).  Used 
 
 prints a histogram of the endpoints by depth, the deepest endpoints (grouped by register name)
 and the deepest paths between modules (a module is a net's ``hdlname`` path, at most
-``--module-depth`` name components: ``core.fdiv`` at 2).  The synthesis wrapper's output register
-(``sout``, behind an XOR of the design's outputs) is an endpoint like any other."""
+``--module-depth`` name components: ``core.fdiv`` at 2).  The synthesis wrapper's output registers
+(``wrap_q``, one per output bit; ``sout`` behind their XOR) are endpoints like any other."""
 
 import argparse
 import re

@@ -89,7 +89,7 @@ def run(which, rev, fmt, freq, pnr, tag=""):
     cls = regfile_class(which, rev)
     target = f"operand-path-{which}{tag}"
     saved = synth.build_target
-    synth.build_target = lambda t, f, latency=None: operand_path(cls, width)
+    synth.build_target = lambda t, f, latency=None, banks=None: operand_path(cls, width)
     try:
         return synth.run(target, fmt, freq=freq, pnr=pnr, build_dir=ROOT / "sim_out" / "synth" / f"{target}-{fmt}")
     finally:

@@ -340,9 +340,9 @@ def _harness_files(fmt, ucode_depth, dmem_depth):
 
 
 _VERILOG_CACHE = {}
-# the Verilator model's register-file banks (:func:`sim_top`): binary64 keeps block RAM (its
-# distributed-RAM banks would be 2,688 DPR16X4; the model is measured with block RAM)
-SIM_BANKS = {"binary32": "lutram", "binary64": "bram"}
+# the Verilator model's register-file banks where they differ from the FPGA build's
+# (isa.REGFILE_BANKS; :func:`sim_top`)
+SIM_BANKS = {"binary32": "lutram"}
 
 
 def sim_top(fmt, ucode_depth, dmem_depth):
@@ -364,7 +364,7 @@ def sim_top(fmt, ucode_depth, dmem_depth):
     class SimTop(Elaboratable):
         def __init__(self):
             self.rap = RAP(fmt, ucode_depth=ucode_depth, dmem_depth=dmem_depth, gated_units=gateable_units(fmt),
-                           banks=SIM_BANKS[fmt.name])
+                           banks=SIM_BANKS.get(fmt.name))
             self.rst_req = Signal()
             self.raw = ClockDomain("raw", reset_less=True)
             # the primary bus inputs, registered into the RAP's own

@@ -465,7 +465,7 @@ class RAP(wiring.Component):
         for j, w in enumerate(writes):           # lowest priority first: a later valid one wins
             v, d = w[4]
             later = [x[4][0] for x in writes[j + 1:]]
-            m.d.sync += sel[j].eq(v & ~_any_of(later) if later else v)
+            m.d.sync += sel[j].eq(v & ~Cat(*later).any() if later else v)
             nxt_dest = Mux(v, d, nxt_dest)
         m.d.sync += dest.eq(nxt_dest)
         data = Const(0, self.fmt.width)
@@ -707,10 +707,6 @@ class RAP(wiring.Component):
             m.d.comb += sig.eq(value)
             probes[name] = sig
         self.probes = probes
-
-
-def _any_of(values):
-    return Cat(*values).any()
 
 
 def _slot_prefix(slot):

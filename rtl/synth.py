@@ -121,18 +121,19 @@ def _stand_in_class():
     return StandIn, CoreShell
 
 
-def build_target(target, fmt, latency=None):
+def build_target(target, fmt, latency=None, banks=None):
     """The Amaranth component for ``target`` in format ``fmt`` (a format name).  ``latency``
     builds a unit at another latency than rtl/isa.py's (the issue interval of a non-pipelined unit
     follows it): the ISA entry is replaced while the unit is built and elaborated, by
-    :func:`with_latency`.  ``core-nounits`` is the core with register stand-ins for its units."""
+    :func:`with_latency`.  ``core-nounits`` is the core with register stand-ins for its units;
+    ``banks`` builds a core's register-file banks of that kind (``RAP(banks=)``)."""
     import importlib
 
     from .core import RAP, UNIT_CLASSES
     if target in ("core", CORE_NOUNITS):
         if latency is not None:
             raise FlowError("--latency applies to one unit, not to the core")
-        return RAP(fmt) if target == "core" else _stand_in_class()[1](fmt)
+        return (RAP if target == "core" else _stand_in_class()[1])(fmt, banks=banks)
     if target not in UNIT_CLASSES:
         raise FlowError(f"unknown unit {target!r} (choose from {', '.join(targets())})")
     mod, cls = UNIT_CLASSES[target]
@@ -140,26 +141,6 @@ def build_target(target, fmt, latency=None):
         return getattr(importlib.import_module(mod), cls)(fmt)
     except ValueError as exc:
         raise FlowError(str(exc).splitlines()[0]) from None
-
-
-class with_banks:
-    """Context manager: the register file's banks in format ``fmt`` built as ``banks``
-    (``isa.REGFILE_BANK_KINDS``; None: rtl/isa.py's ``REGFILE_BANKS``)."""
-
-    def __init__(self, fmt, banks):
-        if banks is not None and banks not in isa.REGFILE_BANK_KINDS:
-            raise FlowError(f"register-file banks must be one of {', '.join(isa.REGFILE_BANK_KINDS)}, not {banks!r}")
-        self.fmt, self.banks = fmt, banks
-
-    def __enter__(self):
-        self.saved = isa.REGFILE_BANKS[self.fmt]
-        if self.banks is not None:
-            isa.REGFILE_BANKS[self.fmt] = self.banks
-        return self
-
-    def __exit__(self, *exc):
-        isa.REGFILE_BANKS[self.fmt] = self.saved
-        return False
 
 
 class with_latency:
@@ -460,6 +441,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
         raise FlowError(f"frequency must be from 1 to 500 MHz, not {freq}")
     if banks is not None and target not in ("core", CORE_NOUNITS):
         raise FlowError("register-file banks apply to the core, not to a unit")
+    if banks is not None and banks not in isa.REGFILE_BANK_KINDS:
+        raise FlowError(f"register-file banks must be one of {', '.join(isa.REGFILE_BANK_KINDS)}, not {banks!r}")
     yosys, nextpnr = _tool(TOOLS[0]), _tool(TOOLS[1])
     dev = DEVICES[device]
     build = Path(build_dir or Path("sim_out") / "synth" / f"{target}-{fmt}-{device}")
@@ -467,9 +450,8 @@ def run(target, fmt="binary32", *, device="LFE5U-85F", package="CABGA381", speed
 
     dut = target.replace("-", "_")
     folded = interval if target == "core" else None          # the core's CORDIC at interval R
-    with with_latency(target, fmt, latency, None if folded else interval), with_latency("cordic", fmt, None, folded), \
-            with_banks(fmt, banks):
-        top = wrap(component if component is not None else build_target(target, fmt, latency), dut)
+    with with_latency(target, fmt, latency, None if folded else interval), with_latency("cordic", fmt, None, folded):
+        top = wrap(component if component is not None else build_target(target, fmt, latency, banks), dut)
         chain = top.chain_width + top.out_width
         vtext = verilog.convert(top, name="top", emit_src=False)
     (build / "top.v").write_text(vtext)

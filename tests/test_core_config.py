@@ -148,7 +148,7 @@ def test_verilator_model_gates_its_units():
 @pytest.mark.filterwarnings("ignore:.*created but never used")
 def test_register_file_banks_checked_and_chosen():
     """RAP(banks=) takes a bank kind of isa.REGFILE_BANK_KINDS (default the format's
-    isa.REGFILE_BANKS); the Verilator model's wrapper takes engines.SIM_BANKS."""
+    isa.REGFILE_BANKS); the Verilator model's wrapper takes engines.SIM_BANKS where it names the format."""
     from microasm import engines
     with pytest.raises(ValueError) as info:
         RAP("binary32", banks="flops")
@@ -156,5 +156,6 @@ def test_register_file_banks_checked_and_chosen():
     del info
     for fmt in isa.FORMATS:
         assert RAP(fmt).banks == isa.REGFILE_BANKS[fmt]
-        assert engines.sim_top(isa.FORMATS[fmt], 64, 64)[0].rap.banks == engines.SIM_BANKS[fmt]
+        sim = engines.sim_top(isa.FORMATS[fmt], 64, 64)[0].rap
+        assert sim.banks == engines.SIM_BANKS.get(fmt, isa.REGFILE_BANKS[fmt])
     gc.collect()

@@ -4,6 +4,7 @@ Normal tier: parsing captured tool output (tests/data/synth: a yosys ``stat -jso
 ``--report`` of FPCompare binary32 in its wrapper) and argument validation, without the tools.
 Slow tier (marker ``fpga``): the whole flow on FPSign, skipped when the yowasp tools are missing."""
 
+import gc
 import json
 import shutil
 from pathlib import Path
@@ -210,8 +211,8 @@ def test_core_interval_folds_its_cordic(monkeypatch):
     rtl/isa.py as it was afterwards)."""
     seen = []
     real = synth.build_target
-    monkeypatch.setattr(synth, "build_target", lambda t, f, lat=None: seen.append(isa.issue_interval("cordic", f))
-                        or real("fsgn", f))
+    monkeypatch.setattr(synth, "build_target", lambda t, f, lat=None, banks=None:
+                        seen.append(isa.issue_interval("cordic", f)) or real("fsgn", f))
     monkeypatch.setattr(synth, "_tool", lambda name: name)           # the tools need not be installed
     monkeypatch.setattr(synth, "_run", lambda *a, **k: (_ for _ in ()).throw(synth.FlowError("stop here")))
     before = isa.issue_interval("cordic", "binary32")
@@ -221,21 +222,25 @@ def test_core_interval_folds_its_cordic(monkeypatch):
 
 
 @pytest.mark.parametrize("banks", isa.REGFILE_BANK_KINDS)
+@pytest.mark.filterwarnings("ignore:.*created but never used")
 def test_core_banks_option_builds_that_register_file(monkeypatch, banks):
-    """``--unit core --banks KIND`` builds the core with that register-file bank kind (and
-    rtl/isa.py as it was afterwards)."""
-    seen = []
+    """``--unit core --banks KIND`` (and core-nounits) builds the core with that register-file
+    bank kind, rtl/isa.py untouched; a unit or an unknown kind is refused."""
+    built = []
     real = synth.build_target
-    monkeypatch.setattr(synth, "build_target", lambda t, f, lat=None: seen.append(isa.REGFILE_BANKS[f])
-                        or real("fsgn", f))
+    monkeypatch.setattr(synth, "build_target", lambda *a, **k: built.append(real(*a, **k)) or real("fsgn", "binary32"))
     monkeypatch.setattr(synth, "_tool", lambda name: name)
     monkeypatch.setattr(synth, "_run", lambda *a, **k: (_ for _ in ()).throw(synth.FlowError("stop here")))
     before = dict(isa.REGFILE_BANKS)
-    with pytest.raises(synth.FlowError, match="stop here"):
-        synth.run("core", "binary32", banks=banks, build_dir="sim_out/synth/test-core-banks", pnr=False)
-    assert seen == [banks] and isa.REGFILE_BANKS == before
+    for target in ("core", synth.CORE_NOUNITS):
+        with pytest.raises(synth.FlowError, match="stop here"):
+            synth.run(target, "binary32", banks=banks, build_dir="sim_out/synth/test-core-banks", pnr=False)
+    assert [b.banks for b in built] == [banks, banks] and isa.REGFILE_BANKS == before
     with pytest.raises(synth.FlowError, match="register-file banks apply to the core, not to a unit"):
         synth.run("fadd", "binary32", banks=banks, pnr=False)
+    with pytest.raises(synth.FlowError, match="register-file banks must be one of lutram, bram, not 'flops'"):
+        synth.run("core", "binary32", banks="flops", pnr=False)
+    gc.collect()
 
 
 def test_command_line_reproduces_the_options():
